@@ -1,0 +1,3 @@
+# torchrl.collectors.Collector over one vectorised environment in this process.
+kind: sync
+workers: 1             # unused by sync

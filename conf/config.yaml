@@ -1,0 +1,52 @@
+# ergn_rl training config. Compose groups on the command line, e.g.
+#   python -m ergn_rl.train algo=ergn_lstm env.uavs=10
+#   python -m ergn_rl.train -m algo=dqn,dgn,ergn,ergn_lstm seed=0,1,2
+defaults:
+  - algo: ergn_lstm        # dqn | dgn | ergn | ergn_lstm (the model and its hyperparameters)
+  - env: paper             # the scenario: SCENARIO.md's fields plus `batch`
+  - logger: csv            # csv | wandb | tensorboard | none
+  - collector: sync        # sync | multi_sync
+  - _self_
+
+seed: 0                    # seeds torch, the environments and the exploration noise
+device: auto               # cpu | cuda | auto (cuda when available)
+resume: null               # path to a checkpoint (.pt) or a run directory to continue from
+threads: 0                 # torch intra-op threads; 0 keeps torch's default
+
+train:
+  total_frames: 800_000    # world-steps to collect (4,000 episodes of 200 steps, the paper's scale)
+  frames_per_batch: 1600   # world-steps per collector batch (rounded up to a multiple of env.batch)
+  init_random_frames: 8000 # uniformly random actions before learning starts
+  buffer_size: 100_000     # replay capacity in world-steps (each holds all N agents)
+  storage: tensor          # tensor (RAM) | memmap (disk-backed, LazyMemmapStorage)
+  sampler: uniform         # uniform | prioritized (needs torchrl's C++ extension; see docs)
+  batch_size: 128          # world-steps per gradient step
+  updates_per_batch: 40    # gradient steps per collector batch
+  gamma: 0.99              # discount
+  lr: 3.0e-4               # Adam learning rate
+  weight_decay: 0.0        # Adam weight decay
+  max_grad_norm: 10.0      # gradient clipping (L2 norm); null disables
+  loss: l2                 # l2 (squared TD error, paper eq. 23) | smooth_l1 | l1
+  double_dqn: true         # double DQN targets
+  target_update: soft      # soft (Polyak, tau) | hard (copy every hard_update_interval updates)
+  tau: 0.005               # soft update rate
+  hard_update_interval: 200  # updates between hard target copies (paper Algorithm 1 line 29)
+  reward_scale: 0.1        # rewards are multiplied by this before the TD target (1.0 = raw)
+  eps_init: 0.9            # epsilon at the start (paper eq. 20-21)
+  eps_end: 0.05            # epsilon floor
+  eps_frames: 400_000      # world-steps over which epsilon decays linearly to the floor
+  checkpoint_every: 100_000  # world-steps between periodic checkpoints; 0 = final only
+  log_every: 1             # collector batches between metric log lines
+  progress: auto           # auto (bar on a terminal, log lines otherwise) | bar | lines | off
+
+eval:
+  episodes: 20             # greedy evaluation episodes at the end of training; 0 disables
+
+hydra:
+  run:
+    dir: outputs/${algo.name}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}_${algo.name}_s${seed}
+  job:
+    chdir: false

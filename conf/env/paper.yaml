@@ -1,0 +1,16 @@
+# The paper's scenario (SCENARIO.md defaults). Every rule parameter is a field here.
+size: 30               # L: the map is L x L cells
+uavs: 10               # N: number of UAVs
+max_steps: 200         # episode length
+comm_range: 4.0        # UAVs within this Euclidean distance are adjacent
+explore_radius: 0      # Chebyshev radius explored around a UAV (0: its own cell)
+energy_init: [20, 40]  # initial energy, integer drawn uniformly from this closed range
+energy_cost: 1         # energy a healthy UAV spends per step
+rescue_range: 1.0      # a healthy UAV within this distance rescues a faulty one
+rescue_energy: 20      # energy a rescued UAV receives
+new_cell_reward: 10.0  # reward per newly explored cell (split among the UAVs that found it)
+barrier_penalty: 10.0  # penalty per attempt to leave the map
+global_scale: 100.0    # global reward = (explored - L*L) / global_scale
+view_radius: 1         # radius of the explored-map patch in the observation ((2r+1)^2 cells)
+sense_radius: 5        # reach of the 4 directional unexplored-fraction sensors in the observation
+batch: 32              # worlds stepped in parallel by one vectorised environment

@@ -1,0 +1,8 @@
+# A small scenario for tests, demos and quick experiments.
+defaults:
+  - paper
+  - _self_
+size: 8                # L
+uavs: 3                # N
+max_steps: 50          # episode length
+batch: 8               # worlds stepped in parallel

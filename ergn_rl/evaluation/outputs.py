@@ -1,0 +1,67 @@
+"""Files an evaluation leaves behind: a summary, per-episode rows, the coverage-per-step curve
+(paper Figure 10) as CSV and PNG, and optionally one episode as a GIF (Figures 13-14)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+from ergn_rl.evaluation.rollout import EvalResult
+from ergn_rl.evaluation.stats import mean_ci
+
+TABLE_ROWS = (("coverage_final", "explored cells at the last step"),
+              ("coverage_100", "explored cells at step 100"),
+              ("full_step", "step with the whole map explored (where it was)"),
+              ("repaired", "repaired UAVs per episode"),
+              ("faults", "faults per episode"),
+              ("episode_return", "return per UAV"))
+
+
+def format_table(summary: dict, title: str = "") -> str:
+    """A plain-text table: metric, mean, std, 95% CI."""
+    lines = [title] if title else []
+    lines.append(f"{'metric':<48} {'mean':>9} {'std':>9} {'95% CI':>9}")
+    for key, label in TABLE_ROWS:
+        m, s, c = (summary.get(f"{key}_{x}") for x in ("mean", "std", "ci95"))
+        lines.append(f"{label:<48} {m:>9.2f} {s:>9.2f} {c:>9.2f}")
+    lines.append(f"{'episodes with the whole map explored':<48} "
+                 f"{100 * summary['full_fraction']:>8.0f}%   (of {summary['episodes']})")
+    return "\n".join(lines)
+
+
+def save_eval_outputs(result: EvalResult, out_dir: str | Path, label: str = "policy",
+                      plot: bool = True) -> dict:
+    """Write ``summary.json``, ``episodes.csv``, ``coverage_curve.csv`` (+ ``coverage.png``,
+    ``episode.gif`` when frames were recorded) into ``out_dir``; return the summary."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = {"label": label, **result.summary()}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    with open(out / "episodes.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["episode", "coverage_final", "coverage_100", "full_step", "repaired",
+                    "faults", "episode_return"])
+        last = result.coverage_curve.shape[1] - 1
+        for i in range(result.repaired.numel()):
+            w.writerow([i, int(result.coverage_curve[i, last]),
+                        int(result.coverage_at(100)[i]), int(result.full_step[i]),
+                        int(result.repaired[i]), int(result.faults[i]),
+                        f"{float(result.episode_return[i]):.4f}"])
+    curve = result.coverage_curve.float()
+    with open(out / "coverage_curve.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["step", "mean", "std", "ci95"])
+        for t in range(curve.shape[1]):
+            s = mean_ci(curve[:, t].tolist())
+            w.writerow([t, f"{s['mean']:.3f}", f"{s['std']:.3f}", f"{s['ci95']:.3f}"])
+    if plot:
+        from ergn_rl.evaluation.plots import plot_coverage_curves
+
+        plot_coverage_curves({label: out / "coverage_curve.csv"}, out / "coverage.png",
+                             cells=result.cells)
+    if result.frames:
+        from ergn_rl.envs import save_gif
+
+        save_gif(result.frames, out / "episode.gif")
+    return summary

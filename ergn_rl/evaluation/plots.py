@@ -1,0 +1,103 @@
+"""Matplotlib figures in the paper's style (Agg backend: no display needed)."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+
+def read_csv(path: str | Path) -> dict[str, list[float]]:
+    """Columns of a CSV as float lists (empty cells become NaN)."""
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    cols = rows[0].keys() if rows else []
+    return {c: [float(r[c]) if r[c] not in ("", None) else float("nan") for r in rows]
+            for c in cols}
+
+
+def plot_coverage_curves(curves: dict[str, str | Path], out: str | Path, cells: int | None = None,
+                         title: str = "Explored cells per time step") -> Path:
+    """Figure 10: mean explored cells against the time step, with the 95% CI as a band."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=110)
+    for label, path in curves.items():
+        c = read_csv(path)
+        lo = [m - h for m, h in zip(c["mean"], c["ci95"])]
+        hi = [m + h for m, h in zip(c["mean"], c["ci95"])]
+        ax.plot(c["step"], c["mean"], label=label)
+        ax.fill_between(c["step"], lo, hi, alpha=0.2)
+    if cells:
+        ax.axhline(cells, color="grey", lw=0.8, ls="--")
+    ax.set_xlabel("time step")
+    ax.set_ylabel("explored cells")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+    return Path(out)
+
+
+def plot_training_curves(runs: dict[str, list[dict[str, list[float]]]], column: str,
+                         out: str | Path, ylabel: str, title: str) -> Path:
+    """Figures 8-9: ``column`` of metrics.csv against frames, mean over seeds with a min-max
+    band, one line per variant. ``runs`` maps a variant to its seeds' metrics columns."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=110)
+    for label, seeds in runs.items():
+        series = [_episode_rows(m, column) for m in seeds]
+        series = [s for s in series if s[0]]
+        if not series:
+            continue
+        n = min(len(s[0]) for s in series)
+        frames = series[0][0][:n]
+        vals = [[s[1][i] for s in series] for i in range(n)]
+        mean = [sum(v) / len(v) for v in vals]
+        ax.plot(frames, _smooth(mean), label=f"{label} (n={len(series)})")
+        ax.fill_between(frames, _smooth([min(v) for v in vals]), _smooth([max(v) for v in vals]),
+                        alpha=0.15)
+    ax.set_xlabel("training frames (world-steps)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+    return Path(out)
+
+
+def plot_bars(values: dict[str, tuple[float, float]], out: str | Path, ylabel: str,
+              title: str) -> Path:
+    """Figure 12 style: one bar per variant (mean) with its 95% CI as the error bar."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=110)
+    labels = list(values)
+    ax.bar(labels, [values[k][0] for k in labels],
+           yerr=[0 if values[k][1] != values[k][1] else values[k][1] for k in labels],
+           capsize=4, color="tab:blue", alpha=0.8)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+    return Path(out)
+
+
+def _episode_rows(metrics: dict[str, list[float]], column: str):
+    """(frames, values) for the rows of metrics.csv in which an episode ended."""
+    pairs = [(f, v) for f, v in zip(metrics.get("frames", []), metrics.get(column, []))
+             if v == v]
+    return [p[0] for p in pairs], [p[1] for p in pairs]
+
+
+def _smooth(xs: list[float], k: int = 5) -> list[float]:
+    out = []
+    for i in range(len(xs)):
+        window = xs[max(0, i - k + 1): i + 1]
+        out.append(sum(window) / len(window))
+    return out

@@ -1,0 +1,170 @@
+"""Turn a sweep's outputs into a results table and the paper's figures.
+
+    python -m ergn_rl.report multirun/2026-12-12_16-00-00 [--out docs/results]
+
+A *training run* is any folder under DIR holding ``metrics.csv`` and ``config.yaml`` (written by
+``ergn_rl.train``); its evaluation is ``evaluation/summary.json`` when present (from
+``ergn_rl.evaluate ... out_dir=RUN/evaluation``), else the end-of-training ``eval/summary.json``.
+An *evaluation-only* folder (a ``summary.json`` with no ``metrics.csv``, e.g. a scripted
+baseline) becomes a row of its own. Across seeds each cell shows the mean of the per-seed means
+and its Student-t 95% CI.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import yaml
+
+from ergn_rl.evaluation.plots import (
+    plot_bars,
+    plot_coverage_curves,
+    plot_training_curves,
+    read_csv,
+)
+from ergn_rl.evaluation.stats import mean_ci
+
+ORDER = ("random", "dqn", "dgn", "ergn", "ergn_lstm", "frontier")
+PAPER = {"dqn": ("~300", "<10", "~-100"), "dgn": ("~500", "10-50", "~-60"),
+         "ergn": ("~550", "10-50", "~-50"), "ergn_lstm": ("~600", ">50", "~-40")}
+COLUMNS = (("coverage_final", "cells @ last step"), ("coverage_100", "cells @ 100"),
+           ("repaired", "repaired"), ("faults", "faults"), ("episode_return", "return / UAV"))
+
+
+def find_runs(root: Path) -> tuple[dict, dict]:
+    """``(training, eval_only)``: variant -> list of run records."""
+    training, eval_only = defaultdict(list), defaultdict(list)
+    for metrics in sorted(root.rglob("metrics.csv")):
+        run = metrics.parent
+        cfg = yaml.safe_load((run / "config.yaml").read_text())
+        summary_path = next((p for p in (run / "evaluation" / "summary.json",
+                                         run / "eval" / "summary.json") if p.exists()), None)
+        train_summary = run / "summary.json"
+        training[cfg["algo"]["name"]].append({
+            "dir": run, "seed": cfg["seed"], "metrics": read_csv(metrics),
+            "eval": json.loads(summary_path.read_text()) if summary_path else None,
+            "curve": summary_path.parent / "coverage_curve.csv" if summary_path else None,
+            "train": json.loads(train_summary.read_text()) if train_summary.exists() else {}})
+    for summary in sorted(root.rglob("summary.json")):
+        run = summary.parent
+        if (run / "metrics.csv").exists() or (run.parent / "metrics.csv").exists():
+            continue
+        data = json.loads(summary.read_text())
+        if "label" in data:
+            eval_only[data["label"]].append({"dir": run, "eval": data,
+                                             "curve": run / "coverage_curve.csv"})
+    return training, eval_only
+
+
+def _cell(values: list[float]) -> str:
+    s = mean_ci(values)
+    if s["n"] == 0:
+        return "-"
+    if s["n"] == 1:
+        return f"{s['mean']:.1f}"
+    return f"{s['mean']:.1f} ± {s['ci95']:.1f}"
+
+
+def build_table(training: dict, eval_only: dict) -> tuple[str, list[dict]]:
+    header = ["variant", "seeds"] + [c[1] for c in COLUMNS] + \
+        ["full map explored", "train min", "paper cells", "paper repaired", "paper reward"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    rows = []
+    groups = {**{k: ("train", v) for k, v in training.items()},
+              **{k: ("eval", v) for k, v in eval_only.items() if k not in training}}
+    for name in sorted(groups, key=lambda k: (ORDER.index(k) if k in ORDER else 99, k)):
+        kind, runs = groups[name]
+        evals = [r["eval"] for r in runs if r.get("eval")]
+        cells = [_cell([e[f"{key}_mean"] for e in evals]) for key, _ in COLUMNS]
+        full = _cell([100 * e["full_fraction"] for e in evals])
+        minutes = _cell([r["train"]["train_seconds"] / 60 for r in runs
+                         if r.get("train", {}).get("train_seconds")]) if kind == "train" else "-"
+        paper = PAPER.get(name, ("-", "-", "-"))
+        n = len(evals) if kind == "train" else f"eval ({len(evals)})"
+        lines.append("| " + " | ".join([name, str(n), *cells, f"{full} %", minutes, *paper])
+                     + " |")
+        rows.append({"variant": name, "runs": len(evals),
+                     **{f"{k}_mean": mean_ci([e[f'{k}_mean'] for e in evals])["mean"]
+                        for k, _ in COLUMNS},
+                     **{f"{k}_ci95": mean_ci([e[f'{k}_mean'] for e in evals])["ci95"]
+                        for k, _ in COLUMNS}})
+    return "\n".join(lines), rows
+
+
+def mean_curve(paths: list[Path], out: Path) -> Path:
+    """Average several coverage_curve.csv files (per-seed means) into one, CI across seeds."""
+    curves = [read_csv(p) for p in paths]
+    n = min(len(c["step"]) for c in curves)
+    with open(out, "w") as fh:
+        fh.write("step,mean,std,ci95\n")
+        for t in range(n):
+            s = mean_ci([c["mean"][t] for c in curves])
+            ci = s["ci95"] if s["n"] > 1 else curves[0]["ci95"][t]
+            fh.write(f"{t},{s['mean']:.3f},{s['std']:.3f},{ci:.3f}\n")
+    return out
+
+
+def make_report(root: Path, out: Path) -> Path:
+    training, eval_only = find_runs(root)
+    if not training and not eval_only:
+        raise FileNotFoundError(f"no training runs (metrics.csv) or evaluations (summary.json) "
+                                f"under {root}")
+    out.mkdir(parents=True, exist_ok=True)
+    table, rows = build_table(training, eval_only)
+    metrics = {k: [r["metrics"] for r in v] for k, v in training.items()}
+    figures = []
+    if metrics:
+        figures.append(plot_training_curves(metrics, "episode_return", out / "training_return.png",
+                                            "episode return per UAV", "Training reward (Fig. 8)"))
+        figures.append(plot_training_curves(metrics, "coverage", out / "training_coverage.png",
+                                            "explored cells at episode end",
+                                            "Training coverage (Fig. 9)"))
+    curves, bars = {}, {}
+    for name, runs in {**eval_only, **training}.items():
+        paths = [r["curve"] for r in runs if r.get("curve") and Path(r["curve"]).exists()]
+        if paths:
+            curves[name] = mean_curve(paths, out / f"curve_{name}.csv")
+        evals = [r["eval"] for r in runs if r.get("eval")]
+        if evals:
+            s = mean_ci([e["repaired_mean"] for e in evals])
+            bars[name] = (s["mean"], s["ci95"])
+    order = sorted(curves, key=lambda k: ORDER.index(k) if k in ORDER else 99)
+    if curves:
+        figures.append(plot_coverage_curves({k: curves[k] for k in order},
+                                            out / "coverage_per_step.png",
+                                            title="Explored cells per time step (Fig. 10)"))
+    if bars:
+        figures.append(plot_bars({k: bars[k] for k in sorted(
+            bars, key=lambda k: ORDER.index(k) if k in ORDER else 99)}, out / "repaired.png",
+            "repaired UAVs per episode", "Repairs per episode (Fig. 12)"))
+    with open(out / "results.csv", "w") as fh:
+        if rows:
+            fh.write(",".join(rows[0]) + "\n")
+            for r in rows:
+                fh.write(",".join(f"{v:.3f}" if isinstance(v, float) else str(v)
+                                  for v in r.values()) + "\n")
+    md = [f"# Results from `{root}`", "", "Mean of per-seed evaluation means ± 95% CI "
+          "(Student t across seeds; a single run shows its mean).", "", table, ""]
+    md += [f"![{f.stem}]({f.name})" for f in figures]
+    (out / "report.md").write_text("\n".join(md) + "\n")
+    print(table)
+    return out / "report.md"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m ergn_rl.report", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("dir", type=Path, help="a sweep directory (or any parent of runs)")
+    parser.add_argument("--out", type=Path, default=None, help="output folder (default DIR/report)")
+    args = parser.parse_args(argv)
+    if not args.dir.is_dir():
+        parser.error(f"not a directory: {args.dir}")
+    path = make_report(args.dir, args.out or args.dir / "report")
+    print(f"report written to {path}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,137 @@
+"""Factories that turn the config into TorchRL objects. Each one is small and importable, so a
+worker process (``MultiSyncCollector``) or another project can rebuild the same pieces."""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tensordict.nn import TensorDictSequential
+from torchrl.collectors import Collector, MultiSyncCollector
+from torchrl.data import LazyMemmapStorage, LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.data.replay_buffers import RandomSampler
+from torchrl.envs import Compose, InitTracker, RewardSum, TransformedEnv
+from torchrl.modules import EGreedyModule
+from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
+
+from ergn_rl.envs import UAVExplorationEnv
+from ergn_rl.policies import make_qvalue_actor, make_value_network, value_net_primers
+from ergn_rl.training.agent_done import AgentDone
+
+ACTION_KEY = ("agents", "action")
+EPISODE_RETURN_KEY = ("agents", "episode_reward")
+
+
+def env_kwargs(env_cfg: DictConfig | dict) -> dict:
+    """The scenario fields of ``env`` (everything but ``batch``) as plain Python values."""
+    fields = OmegaConf.to_container(env_cfg, resolve=True) if isinstance(env_cfg, DictConfig) \
+        else dict(env_cfg)
+    fields.pop("batch", None)
+    return fields
+
+
+def make_env(scenario: dict, batch: int, device: str | torch.device = "cpu",
+             seed: int | None = None, primers: tuple = ()) -> TransformedEnv:
+    """The vectorised world plus the transforms training needs.
+
+    ``InitTracker`` writes ``"is_init"`` (the LSTM resets on it), ``RewardSum`` accumulates the
+    per-agent episode return at ``("agents", "episode_reward")``, and ``primers`` (from
+    :func:`ergn_rl.policies.value_net_primers`) put zero recurrent states in every reset.
+    """
+    base = UAVExplorationEnv(**scenario, batch_size=[batch], device=device, seed=seed)
+    transforms = [InitTracker(),
+                  RewardSum(in_keys=[("agents", "reward")], out_keys=[EPISODE_RETURN_KEY])]
+    transforms += [p.clone() for p in primers]
+    return TransformedEnv(base, Compose(*transforms))
+
+
+def make_value_net_from_cfg(algo: DictConfig, obs_dim: int, device) -> torch.nn.Module:
+    return make_value_network(
+        algo.name, obs_dim, hidden=algo.hidden, gat_layers=algo.gat_layers, heads=algo.heads,
+        q_hidden=tuple(algo.q_hidden), lstm_hidden=algo.lstm_hidden,
+        lstm_layers=algo.lstm_layers, lstm_position=algo.lstm_position, device=device)
+
+
+def make_exploration(actor, action_spec, train: DictConfig, device) -> tuple:
+    """``actor`` followed by epsilon-greedy; returns ``(explore_policy, egreedy)``.
+    Epsilon is set by the loop from the frame count (:func:`epsilon_at`)."""
+    egreedy = EGreedyModule(action_spec, eps_init=float(train.eps_init),
+                            eps_end=float(train.eps_end),
+                            annealing_num_steps=max(int(train.eps_frames), 1),
+                            action_key=ACTION_KEY, device=device)
+    return TensorDictSequential(actor, egreedy), egreedy
+
+
+def epsilon_at(frames: int, train: DictConfig) -> float:
+    """1.0 while filling the buffer, then linear from ``eps_init`` to ``eps_end`` over
+    ``eps_frames`` world-steps (paper eq. 20-21, per frame rather than per episode)."""
+    if frames < train.init_random_frames:
+        return 1.0
+    if train.eps_frames == 0:
+        return float(train.eps_end)
+    progress = min((frames - train.init_random_frames) / train.eps_frames, 1.0)
+    return float(train.eps_init + (train.eps_end - train.eps_init) * progress)
+
+
+def make_loss(actor, train: DictConfig) -> tuple[DQNLoss, SoftUpdate | HardUpdate]:
+    """``DQNLoss`` wired to the agents' keys, plus its target-network updater."""
+    loss = DQNLoss(actor, loss_function=train.loss, delay_value=True,
+                   double_dqn=bool(train.double_dqn), action_space="categorical")
+    loss.set_keys(action=ACTION_KEY, action_value=("agents", "action_value"),
+                  value=("agents", "chosen_action_value"),
+                  reward=("agents", "train_reward"), done=("agents", "done"),
+                  terminated=("agents", "terminated"))
+    loss.make_value_estimator(gamma=float(train.gamma))
+    if train.target_update == "soft":
+        updater = SoftUpdate(loss, tau=float(train.tau))
+    else:
+        updater = HardUpdate(loss, value_network_update_interval=int(train.hard_update_interval))
+    return loss, updater
+
+
+def make_replay_buffer(train: DictConfig, scratch_dir: Path | None = None):
+    """``TensorDictReplayBuffer`` over world-steps (each row holds all N agents)."""
+    if train.storage == "memmap":
+        storage = LazyMemmapStorage(train.buffer_size,
+                                    scratch_dir=str(scratch_dir) if scratch_dir else None)
+    else:
+        storage = LazyTensorStorage(train.buffer_size)
+    if train.sampler == "prioritized":
+        from torchrl.data import PrioritizedSampler
+
+        sampler = PrioritizedSampler(train.buffer_size, alpha=0.6, beta=0.4)
+    else:
+        sampler = RandomSampler()
+    return TensorDictReplayBuffer(storage=storage, sampler=sampler, batch_size=train.batch_size)
+
+
+def transition_keys(value_net) -> list:
+    """The keys one stored transition needs: what the value net reads, now and next, plus the
+    action, reward and flags. Everything else (the explored map, positions...) stays out."""
+    inputs = [k if isinstance(k, tuple) else (k,) for k in value_net.in_keys]
+    nxt = [("next", *k) for k in inputs]
+    extra = [ACTION_KEY, ("next", "agents", "train_reward"), ("next", "agents", "done"),
+             ("next", "agents", "terminated")]
+    return list(dict.fromkeys(inputs + nxt + extra))
+
+
+def make_collector(cfg: DictConfig, env, explore_policy, frames: int, primers: tuple, device):
+    """``Collector`` (one env in this process) or ``MultiSyncCollector`` (worker processes)."""
+    postproc = AgentDone(cfg.train.reward_scale)
+    common = dict(frames_per_batch=int(cfg.train.frames_per_batch), total_frames=frames,
+                  postproc=postproc, auto_register_policy_transforms=False)
+    if cfg.collector.kind == "sync":
+        return Collector(env, explore_policy, device=device, **common)
+    factory = functools.partial(make_env, env_kwargs(cfg.env), int(cfg.env.batch), "cpu",
+                                None, tuple(primers))
+    collector = MultiSyncCollector([factory] * int(cfg.collector.workers), explore_policy,
+                                   device="cpu", **common)
+    collector.set_seed(int(cfg.seed))
+    return collector
+
+
+__all__ = ["make_env", "make_value_net_from_cfg", "make_exploration", "epsilon_at",
+           "make_loss", "make_replay_buffer", "transition_keys", "make_collector", "env_kwargs",
+           "value_net_primers", "make_qvalue_actor"]

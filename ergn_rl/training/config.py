@@ -1,0 +1,156 @@
+"""Validation of the resolved config: every bad value fails here, naming the field and the
+allowed range, before an environment, a network or a file is created."""
+
+from __future__ import annotations
+
+import torch
+from omegaconf import DictConfig
+
+LEARNED_VARIANTS = ("dqn", "dgn", "ergn", "ergn_lstm")
+SCRIPTED_POLICIES = ("random", "frontier")
+
+
+def _check(cond: bool, field: str, allowed: str, value) -> None:
+    if not cond:
+        raise ValueError(f"invalid config: {field}={value!r}; allowed: {allowed}")
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _is_num(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def resolve_device(name: str) -> torch.device:
+    """``cpu`` | ``cuda`` | ``cuda:K`` | ``auto`` (cuda when available) -> ``torch.device``."""
+    _check(isinstance(name, str) and (name in ("cpu", "auto") or name.startswith("cuda")),
+           "device", "cpu | cuda | cuda:K | auto", name)
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"invalid config: device={name!r}; CUDA is not available on this machine "
+                         "(allowed here: cpu | auto)")
+    return torch.device(name)
+
+
+def validate_algo(algo: DictConfig) -> None:
+    name = algo.get("name")
+    _check(name in LEARNED_VARIANTS + SCRIPTED_POLICIES, "algo.name",
+           " | ".join(LEARNED_VARIANTS + SCRIPTED_POLICIES), name)
+    if name in SCRIPTED_POLICIES:
+        return
+    for field in ("hidden", "gat_layers", "heads", "lstm_hidden", "lstm_layers"):
+        v = algo.get(field)
+        _check(_is_int(v) and v >= 1, f"algo.{field}", "an integer >= 1", v)
+    _check(algo.hidden % algo.heads == 0, "algo.heads", f"a divisor of algo.hidden={algo.hidden}",
+           algo.heads)
+    q_hidden = list(algo.get("q_hidden") or [])
+    _check(all(_is_int(h) and h >= 1 for h in q_hidden), "algo.q_hidden",
+           "a list of integers >= 1", q_hidden)
+    _check(algo.get("lstm_position") in ("after_gat", "before_gat"), "algo.lstm_position",
+           "after_gat | before_gat", algo.get("lstm_position"))
+
+
+def validate_train(train: DictConfig) -> None:
+    def positive_int(field, minimum=1):
+        v = train.get(field)
+        _check(_is_int(v) and v >= minimum, f"train.{field}", f"an integer >= {minimum}", v)
+
+    for field in ("total_frames", "frames_per_batch", "buffer_size", "batch_size",
+                  "updates_per_batch", "hard_update_interval", "log_every"):
+        positive_int(field)
+    for field in ("init_random_frames", "eps_frames", "checkpoint_every"):
+        positive_int(field, 0)
+    g = train.gamma
+    _check(_is_num(g) and 0.0 <= g <= 1.0, "train.gamma", "a number in [0, 1]", g)
+    _check(_is_num(train.lr) and train.lr > 0, "train.lr", "a number > 0", train.lr)
+    _check(_is_num(train.weight_decay) and train.weight_decay >= 0, "train.weight_decay",
+           "a number >= 0", train.weight_decay)
+    mgn = train.max_grad_norm
+    _check(mgn is None or (_is_num(mgn) and mgn > 0), "train.max_grad_norm",
+           "a number > 0 or null", mgn)
+    _check(train.loss in ("l2", "smooth_l1", "l1"), "train.loss", "l2 | smooth_l1 | l1",
+           train.loss)
+    _check(isinstance(train.double_dqn, bool), "train.double_dqn", "true | false",
+           train.double_dqn)
+    _check(train.target_update in ("soft", "hard"), "train.target_update", "soft | hard",
+           train.target_update)
+    _check(_is_num(train.tau) and 0 < train.tau <= 1, "train.tau", "a number in (0, 1]", train.tau)
+    _check(_is_num(train.reward_scale) and train.reward_scale > 0, "train.reward_scale",
+           "a number > 0", train.reward_scale)
+    for field in ("eps_init", "eps_end"):
+        v = train.get(field)
+        _check(_is_num(v) and 0.0 <= v <= 1.0, f"train.{field}", "a number in [0, 1]", v)
+    _check(train.eps_end <= train.eps_init, "train.eps_end",
+           f"a number <= train.eps_init={train.eps_init}", train.eps_end)
+    _check(train.storage in ("tensor", "memmap"), "train.storage", "tensor | memmap",
+           train.storage)
+    _check(train.sampler in ("uniform", "prioritized"), "train.sampler", "uniform | prioritized",
+           train.sampler)
+    _check(train.progress in ("auto", "bar", "lines", "off"), "train.progress",
+           "auto | bar | lines | off", train.progress)
+    if train.sampler == "prioritized":
+        check_prioritized_available()
+
+
+def check_prioritized_available() -> None:
+    """torchrl 0.14.1's C++ extension does not load beside torch 2.13: say so up front."""
+    try:
+        from torchrl.data import PrioritizedSampler
+
+        PrioritizedSampler(8, alpha=0.6, beta=0.4)
+    except Exception as err:  # noqa: BLE001 - the extension raises various errors
+        raise ValueError(
+            "invalid config: train.sampler='prioritized' is unavailable on this install "
+            f"(torchrl's segment-tree extension failed to load: {err}); allowed here: uniform"
+        ) from None
+
+
+def validate_env_fields(env: DictConfig) -> None:
+    """Only `batch` is ours; the scenario fields are validated by UAVExplorationEnv itself."""
+    _check(_is_int(env.get("batch")) and env.batch >= 1, "env.batch", "an integer >= 1",
+           env.get("batch"))
+
+
+def validate_config(cfg: DictConfig) -> None:
+    """Validate everything the trainer reads; raises ``ValueError`` naming the field."""
+    _check(_is_int(cfg.seed) and cfg.seed >= 0, "seed", "an integer >= 0", cfg.seed)
+    _check(_is_int(cfg.get("threads", 0)) and cfg.get("threads", 0) >= 0, "threads",
+           "an integer >= 0", cfg.get("threads"))
+    resolve_device(cfg.device)
+    validate_algo(cfg.algo)
+    validate_train(cfg.train)
+    validate_env_fields(cfg.env)
+    _check(cfg.collector.kind in ("sync", "multi_sync"), "collector.kind", "sync | multi_sync",
+           cfg.collector.kind)
+    _check(_is_int(cfg.collector.workers) and cfg.collector.workers >= 1, "collector.workers",
+           "an integer >= 1", cfg.collector.workers)
+    _check(cfg.logger.backend in ("csv", "wandb", "tensorboard", "none"), "logger.backend",
+           "csv | wandb | tensorboard | none", cfg.logger.backend)
+    if cfg.logger.backend == "wandb":
+        _check(cfg.logger.get("mode", "offline") in ("offline", "online", "disabled"),
+               "logger.mode", "offline | online | disabled", cfg.logger.get("mode"))
+    _check(_is_int(cfg.eval.episodes) and cfg.eval.episodes >= 0, "eval.episodes",
+           "an integer >= 0", cfg.eval.episodes)
+
+
+def apply_cli_overrides(base: DictConfig, composed: DictConfig, overrides: list[str],
+                        skip: tuple[str, ...] = ()) -> DictConfig:
+    """Copy onto ``base`` (e.g. a checkpoint's config) the values of ``composed`` (this
+    command's config) at every key the command line set explicitly, e.g. ``env.uavs=20``.
+
+    ``overrides`` is Hydra's ``HydraConfig.get().overrides.task``; keys in ``skip`` and the
+    ``hydra`` node are left alone.
+    """
+    from omegaconf import OmegaConf
+
+    out = base.copy()
+    OmegaConf.set_struct(out, False)
+    for item in overrides:
+        key = item.split("=", 1)[0].lstrip("+~")
+        if key.startswith("hydra") or key.split(".")[0] in skip:
+            continue
+        OmegaConf.update(out, key, OmegaConf.select(composed, key), merge=False)
+    return out

@@ -1,0 +1,97 @@
+"""Where metrics go: ``metrics.csv`` (always), a TorchRL logger (csv / wandb / tensorboard /
+none), and a progress bar on a terminal or plain log lines otherwise."""
+
+from __future__ import annotations
+
+import csv
+import logging
+import os
+import sys
+from pathlib import Path
+
+from omegaconf import DictConfig
+
+log = logging.getLogger("ergn_rl")
+
+# metrics.csv columns, in order (a row per collector batch)
+COLUMNS = ("iteration", "frames", "episodes", "updates", "epsilon", "loss", "q_mean",
+           "episode_return", "return_paper_scale", "coverage", "repaired", "faults",
+           "fps", "collect_s", "update_s", "elapsed_s")
+
+
+class MetricsCSV:
+    """Append-only ``metrics.csv``; reopening (resume) keeps earlier rows."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        self.fh = open(self.path, "a", newline="")
+        self.writer = csv.DictWriter(self.fh, fieldnames=COLUMNS, extrasaction="ignore")
+        if new:
+            self.writer.writeheader()
+
+    def write(self, row: dict) -> None:
+        self.writer.writerow({k: row.get(k, "") for k in COLUMNS})
+        self.fh.flush()
+
+    def close(self) -> None:
+        self.fh.close()
+
+
+def make_logger(cfg: DictConfig, run_dir: Path, exp_name: str):
+    """A TorchRL logger for ``cfg.logger.backend``, or ``None`` for ``none``."""
+    backend = cfg.logger.backend
+    if backend == "none":
+        return None
+    from torchrl.record.loggers import CSVLogger, TensorboardLogger, WandbLogger
+
+    log_dir = run_dir / "logs"
+    if backend == "csv":
+        return CSVLogger(exp_name=exp_name, log_dir=str(log_dir))
+    if backend == "tensorboard":
+        return TensorboardLogger(exp_name=exp_name, log_dir=str(log_dir))
+    mode = cfg.logger.get("mode", "offline")
+    os.environ.setdefault("WANDB_MODE", mode)
+    os.environ.setdefault("WANDB_SILENT", "true")
+    return WandbLogger(exp_name=exp_name, offline=(mode != "online"), save_dir=str(log_dir),
+                       project=cfg.logger.project, config=_plain(cfg), mode=mode)
+
+
+def _plain(cfg: DictConfig) -> dict:
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_container(cfg, resolve=True)
+
+
+class Progress:
+    """A tqdm bar over frames when attached to a terminal, plain log lines otherwise."""
+
+    SHOWN = ("episodes", "coverage", "repaired", "episode_return", "epsilon", "fps")
+
+    def __init__(self, mode: str, total_frames: int, start_frames: int = 0) -> None:
+        if mode == "auto":
+            mode = "bar" if sys.stderr.isatty() else "lines"
+        self.mode = mode
+        self.bar = None
+        if mode == "bar":
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total_frames, initial=start_frames, unit="frame",
+                            dynamic_ncols=True)
+
+    def update(self, frames_done: int, row: dict) -> None:
+        shown = {k: row[k] for k in self.SHOWN if row.get(k) not in (None, "")}
+        if self.bar is not None:
+            self.bar.update(frames_done)
+            self.bar.set_postfix({k: _fmt(v) for k, v in shown.items()}, refresh=False)
+        elif self.mode == "lines":
+            text = " ".join(f"{k}={_fmt(v)}" for k, v in shown.items())
+            log.info("frames=%d %s", row["frames"], text)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _fmt(v) -> str:
+    return f"{v:.3g}" if isinstance(v, float) else str(v)
