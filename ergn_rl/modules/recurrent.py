@@ -131,10 +131,8 @@ class AgentLSTM(TensorDictModuleBase):
             )
         spec = Composite()
         for key in self.in_keys[1:3]:
-            leaf = Unbounded(
-                shape=(n_agents, self.num_layers, self.hidden_size),
-                device=self.lstm.weight_hh_l0.device,
-            )
+            # no device: the primer follows the env it is appended to (TorchRL moves it)
+            leaf = Unbounded(shape=(n_agents, self.num_layers, self.hidden_size))
             if len(key) == 1:
                 raise ValueError(
                     f"recurrent state key {key} must live in an agent group, e.g. ('agents', ...)"

@@ -7,8 +7,9 @@ its whole group; a UAV in no group keeps its adjacency row; the diagonal is alwa
 
 Algorithm (vectorised over every leading batch dim and over the agents, no Python loop over either)
 ---------------------------------------------------------------------------------------------------
-1. Membership ``G[f, j] = faulty[f] & (adjacency[f, j] | f == j)`` (``[*B, N, N]``, rows of healthy
-   UAVs are empty); ``in_group[j] = G[:, j].any()``.
+1. Membership ``G[f, j] = faulty[f] & (adjacency[f, j] | f == j)``; ``in_group[j] = G[:, j].any()``.
+   Only the rows of faulty UAVs are kept: ``[*B, F, N]`` with ``F`` the largest number of faulty
+   UAVs in any world of the batch (one host sync).
 2. Connected components of the bipartite graph "group ``f`` -- member ``j``" by min-label
    propagation with pointer jumping: every UAV starts with its own index as label; one round takes,
    for every group, the minimum label of its members, gives every member the minimum over its
@@ -18,10 +19,12 @@ Algorithm (vectorised over every leading batch dim and over the agents, no Pytho
 3. ``mask[i, k] = (in_group[i] & in_group[k] & label[i] == label[k])
    | (~in_group[i] & adjacency[i, k]) | i == k``.
 
-Cost in N: each round is two masked minima over ``[*B, N, N]``, i.e. ``O(B N^2)`` time and memory
-(no ``N^3`` matrix product). The number of rounds ``r`` is data dependent: ``r = 1`` with no faulty
-UAV or when no groups merge, it grows like the log of the length of the longest chain of merging
-groups thanks to pointer jumping, and is bounded by ``N`` in the worst case. Total ``O(r B N^2)``.
+Cost in N: building the mask (steps 1 and 3) is ``O(B N^2)`` elementwise bool work; each round of
+step 2 is two masked minima over ``[*B, F, N]``, ``O(B F N)`` with ``F <= N`` faulty UAVs (no
+``N^3`` matrix product anywhere). The number of rounds ``r`` is data dependent: a single checking
+round when no groups merge (no round at all with no faulty UAV), otherwise it grows with the log
+of the length of the longest chain of merging groups thanks to pointer jumping, bounded by ``N``.
+Total ``O(B N^2 + r B F N)`` time, ``O(B N^2)`` memory.
 """
 
 from __future__ import annotations
@@ -71,17 +74,24 @@ def rescue_components(adjacency: torch.Tensor, status: torch.Tensor):
     """
     _check(adjacency, status)
     n = adjacency.shape[-1]
-    eye = _eye_like(adjacency)
+    device = adjacency.device
     faulty = ~status
-    # G[..., f, j]: UAV j is a member of faulty UAV f's group.
-    member = faulty.unsqueeze(-1) & (adjacency | eye)
+    label = torch.arange(n, device=device).expand(status.shape)
+    n_faulty = int(faulty.sum(-1).max()) if faulty.numel() else 0  # one host sync
+    if n_faulty == 0:
+        return torch.zeros_like(status), label
+    # G[..., f, j]: UAV j is a member of faulty UAV f's group, kept for the faulty rows only:
+    # sort faulty UAVs first, take F rows, blank the padding rows of healthy UAVs.
+    order = torch.sort(status.to(torch.int8), dim=-1, stable=True).indices[..., :n_faulty]
+    rows = torch.arange(order[..., 0].numel(), device=device).unsqueeze(-1)
+    member = adjacency.reshape(-1, n, n)[rows, order.reshape(-1, n_faulty)]
+    member = member.reshape(*order.shape, n)  # [*B, F, N]
+    member = member.scatter(-1, order.unsqueeze(-1), True)  # f is in its own group
+    member &= faulty.gather(-1, order).unsqueeze(-1)
     in_group = member.any(-2)
-    label = torch.arange(n, device=adjacency.device).expand(adjacency.shape[:-1])
-    if n == 0:
-        return in_group, label
-    # int32 halves the memory of the [*B, N, N] temporaries; the gather index needs int64.
+    # int32 halves the memory of the [*B, F, N] temporaries; the gather index needs int64.
     small = torch.int32 if n < 2**31 - 1 else torch.int64
-    fill = torch.tensor(n, dtype=small, device=adjacency.device)
+    fill = torch.tensor(n, dtype=small, device=device)
     label_s = label.to(small)
     for _ in range(n + 1):
         # group f's label: min over its members j
@@ -107,7 +117,8 @@ def rescue_mask(adjacency: torch.Tensor, status: torch.Tensor) -> torch.Tensor:
     Returns:
         bool ``[*B, N, N]``: row ``i`` = the UAVs ``i`` attends to.
 
-    Cost ``O(r B N^2)`` time, ``O(B N^2)`` memory, ``r`` = propagation rounds (see module docs).
+    Cost ``O(B N^2 + r B F N)`` time, ``O(B N^2)`` memory (``F`` faulty UAVs, ``r`` rounds: see
+    the module docs).
 
     Examples:
         >>> import torch
@@ -123,11 +134,11 @@ def rescue_mask(adjacency: torch.Tensor, status: torch.Tensor) -> torch.Tensor:
         [0, 1, 2]
     """
     in_group, label = rescue_components(adjacency, status)
-    eye = _eye_like(adjacency)
+    # Labels of UAVs in no group are their own (unique) indices, so equal labels mean "same merged
+    # group" for members and "itself" for the others: that term also gives the diagonal.
+    label = label.to(torch.int32) if label.shape[-1] < 2**31 - 1 else label
     same = label.unsqueeze(-1) == label.unsqueeze(-2)
-    both = in_group.unsqueeze(-1) & in_group.unsqueeze(-2)
-    outside = (~in_group).unsqueeze(-1) & adjacency
-    return (same & both) | outside | eye
+    return same | adjacency.masked_fill(in_group.unsqueeze(-1), False)
 
 
 class RescueMaskBuilder(TensorDictModuleBase):
