@@ -63,7 +63,7 @@ def evaluate_policy(policy, scenario: dict, episodes: int = 100, seed: int = 0,
     from ergn_rl.training.builders import EPISODE_RETURN_KEY, make_env
 
     env = make_env(scenario, episodes, device, seed, primers)
-    steps = int(max_steps or env.base_env.max_steps)
+    steps = int(max_steps or env.base_env.config.max_steps)
     td = env.reset()
     curve = [td.get("coverage").squeeze(-1)]
     finished = torch.zeros(episodes, dtype=torch.bool, device=td.device)

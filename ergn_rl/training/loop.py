@@ -119,17 +119,17 @@ def train(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = No
         raise ValueError(f"invalid config: algo={cfg.algo.name!r} is a scripted policy with "
                          "nothing to train; evaluate it with "
                          f"`python -m ergn_rl.evaluate algo={cfg.algo.name}`")
+    device = resolve_device(cfg.device)
+    scenario = B.env_kwargs(cfg.env)
+    probe = B.make_env(scenario, 1, device)  # validates the scenario before any file is written
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    device = resolve_device(cfg.device)
     if cfg.threads:
         torch.set_num_threads(int(cfg.threads))
     torch.manual_seed(int(cfg.seed))
     train_cfg = cfg.train
 
     # --- the pieces ------------------------------------------------------------------------
-    scenario = B.env_kwargs(cfg.env)
-    probe = B.make_env(scenario, 1, device)  # validates the scenario before anything heavy
     value_net = B.make_value_net_from_cfg(cfg.algo, probe.base_env.obs_dim, device)
     primers = tuple(B.value_net_primers(value_net, probe.base_env.n_agents))
     action_spec = probe.full_action_spec_unbatched.to(device)

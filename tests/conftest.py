@@ -1,0 +1,46 @@
+"""Shared helpers: compose the Hydra config in-process, and run the real CLI in a subprocess."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+CONF = ROOT / "conf"
+
+# a scenario and budget small enough for a CLI run in a few seconds
+TINY = ["env=small", "train.total_frames=1600", "train.frames_per_batch=400",
+        "train.init_random_frames=400", "train.buffer_size=4000", "train.batch_size=32",
+        "train.updates_per_batch=4", "train.eps_frames=800", "train.checkpoint_every=800",
+        "eval.episodes=4", "algo.hidden=32", "algo.q_hidden=[32]", "algo.lstm_hidden=16",
+        "threads=1", "train.progress=lines"]
+
+
+def compose(overrides: list[str], config_name: str = "config"):
+    """The config Hydra would build for ``python -m ergn_rl.train <overrides>``."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return hydra_compose(config_name=config_name, overrides=overrides)
+
+
+def run_cli(module: str, args: list[str], timeout: float = 300, check: bool = True,
+            **kwargs) -> subprocess.CompletedProcess:
+    """``python -m <module> <args>`` from the repository root, output captured."""
+    env = {**os.environ, "WANDB_MODE": "offline", "OMP_NUM_THREADS": "1"}
+    proc = subprocess.run([sys.executable, "-m", module, *args], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=timeout, **kwargs)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"{module} {args} failed ({proc.returncode}):\n"
+                             f"{proc.stdout[-3000:]}\n{proc.stderr[-6000:]}")
+    return proc
+
+
+@pytest.fixture
+def tiny():
+    return list(TINY)

@@ -1,0 +1,141 @@
+"""End-to-end runs of the real CLI: every variant trains, logs, checkpoints; evaluation; resume;
+a killed run resumes; a terminated run saves; multi_sync collection."""
+
+from __future__ import annotations
+
+import csv
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import torch
+
+from tests.conftest import ROOT, run_cli
+
+pytestmark = pytest.mark.slow
+
+
+def _rows(run_dir):
+    with open(run_dir / "metrics.csv") as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.mark.parametrize("algo", ["dqn", "dgn", "ergn", "ergn_lstm"])
+def test_every_variant_trains_logs_checkpoints_and_evaluates(algo, tiny, tmp_path):
+    run = tmp_path / algo
+    run_cli("ergn_rl.train", [f"algo={algo}", *tiny, f"hydra.run.dir={run}"])
+    rows = _rows(run)
+    assert int(rows[-1]["frames"]) == 1600
+    assert int(rows[-1]["updates"]) > 0 and rows[-1]["loss"] not in ("", "nan")
+    assert (run / "logs").is_dir() and any((run / "logs").rglob("*.csv"))
+    ckpt = torch.load(run / "checkpoints" / "final.pt", weights_only=True)
+    assert ckpt["counters"]["frames"] == 1600
+    summary = json.loads((run / "summary.json").read_text())
+    assert 0 < summary["eval"]["coverage_final_mean"] <= 64
+
+    out = tmp_path / f"{algo}_eval"
+    proc = run_cli("ergn_rl.evaluate", [f"checkpoint={run}", "episodes=6", "env.uavs=5",
+                                        f"out_dir={out}", f"hydra.run.dir={out}"])
+    assert "explored cells at the last step" in proc.stdout
+    evaluation = json.loads((out / "summary.json").read_text())
+    assert evaluation["episodes"] == 6
+    assert (out / "coverage.png").stat().st_size > 1000
+    assert (out / "episode.gif").stat().st_size > 1000
+    with open(out / "coverage_curve.csv") as fh:
+        assert len(list(csv.DictReader(fh))) == 51  # reset + 50 steps of env=small
+
+
+def test_resume_continues_the_frame_count(tiny, tmp_path):
+    run = tmp_path / "run"
+    run_cli("ergn_rl.train", ["algo=dgn", *tiny, f"hydra.run.dir={run}"])
+    run_cli("ergn_rl.train", ["algo=dgn", *tiny, f"resume={run}", "train.total_frames=2400",
+                              f"hydra.run.dir={tmp_path / 'resume'}"])
+    rows = _rows(run)
+    frames = [int(r["frames"]) for r in rows]
+    assert frames == sorted(frames) and frames[-1] == 2400 and frames.count(1600) == 1
+    ckpt = torch.load(run / "checkpoints" / "last.pt", weights_only=True)
+    assert ckpt["counters"]["frames"] == 2400 and ckpt["counters"]["updates"] > 16
+
+
+def _start(args, tmp_path):
+    return subprocess.Popen([sys.executable, "-m", "ergn_rl.train", *args], cwd=ROOT,
+                            stdout=open(tmp_path / "out.log", "w"), stderr=subprocess.STDOUT)
+
+
+def _wait_for(path, proc, timeout=120):
+    t0 = time.time()
+    while not path.exists():
+        assert proc.poll() is None, (path.parent.parent / "out.log").read_text()[-3000:]
+        assert time.time() - t0 < timeout, "no checkpoint appeared"
+        time.sleep(0.2)
+
+
+def test_killed_run_resumes_from_its_last_checkpoint(tiny, tmp_path):
+    run = tmp_path / "run"
+    proc = _start(["algo=ergn", *tiny, "train.total_frames=400000", "train.checkpoint_every=400",
+                   f"hydra.run.dir={run}"], tmp_path)
+    _wait_for(run / "checkpoints" / "last.pt", proc)
+    time.sleep(0.5)
+    proc.kill()
+    proc.wait()
+    saved = torch.load(run / "checkpoints" / "last.pt", weights_only=True)["counters"]["frames"]
+    assert saved >= 400
+    target = saved + 800
+    run_cli("ergn_rl.train", ["algo=ergn", *tiny, f"resume={run}",
+                              f"train.total_frames={target}", "eval.episodes=0",
+                              f"hydra.run.dir={tmp_path / 'resume'}"])
+    ckpt = torch.load(run / "checkpoints" / "last.pt", weights_only=True)
+    assert ckpt["counters"]["frames"] == target
+
+
+def test_sigterm_saves_a_checkpoint_and_exits_cleanly(tiny, tmp_path):
+    run = tmp_path / "run"
+    proc = _start(["algo=dqn", *tiny, "train.total_frames=400000", "train.checkpoint_every=400",
+                   f"hydra.run.dir={run}"], tmp_path)
+    _wait_for(run / "checkpoints" / "last.pt", proc)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=60) == 0
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["interrupted"] is True
+    ckpt = torch.load(run / "checkpoints" / "last.pt", weights_only=True)
+    assert ckpt["counters"]["frames"] == summary["frames"]
+
+
+def test_multi_sync_collector_with_two_workers(tiny, tmp_path):
+    run = tmp_path / "run"
+    run_cli("ergn_rl.train", ["algo=ergn", *tiny, "collector=multi_sync", "collector.workers=2",
+                              "eval.episodes=0", f"hydra.run.dir={run}"])
+    rows = _rows(run)
+    assert int(rows[-1]["frames"]) >= 1600 and int(rows[-1]["updates"]) > 0
+
+
+def test_multirun_sweep_and_report(tiny, tmp_path):
+    sweep = tmp_path / "sweep"
+    run_cli("ergn_rl.train", ["-m", "algo=dqn,ergn", "seed=0,1", *tiny,
+                              "train.total_frames=800", f"hydra.sweep.dir={sweep}"])
+    assert len(list(sweep.glob("*/metrics.csv"))) == 4
+    proc = run_cli("ergn_rl.report", [str(sweep), "--out", str(tmp_path / "report")])
+    assert "| dqn | 2 |" in proc.stdout and "| ergn | 2 |" in proc.stdout
+    for name in ("report.md", "results.csv", "training_return.png", "coverage_per_step.png"):
+        assert (tmp_path / "report" / name).exists(), name
+
+
+def test_scripted_baseline_evaluates_from_the_cli(tmp_path):
+    out = tmp_path / "frontier"
+    proc = run_cli("ergn_rl.evaluate", ["algo=frontier", "env=small", "episodes=8", "gif=false",
+                                        f"out_dir={out}", f"hydra.run.dir={out}"])
+    assert "frontier" in proc.stdout
+    assert json.loads((out / "summary.json").read_text())["coverage_final_mean"] > 40
+
+
+def test_bad_values_fail_fast_from_the_cli(tmp_path):
+    proc = run_cli("ergn_rl.train", ["env.uavs=0", f"hydra.run.dir={tmp_path}"], check=False)
+    assert proc.returncode != 0 and "uavs" in proc.stderr
+    proc = run_cli("ergn_rl.train", ["train.gamma=1.5", f"hydra.run.dir={tmp_path}"], check=False)
+    assert proc.returncode != 0 and "train.gamma" in proc.stderr and "[0, 1]" in proc.stderr
+    proc = run_cli("ergn_rl.train", ["algo=nope", f"hydra.run.dir={tmp_path}"], check=False)
+    assert proc.returncode != 0 and "algo" in proc.stderr
+    assert not (tmp_path / "metrics.csv").exists()

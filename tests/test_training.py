@@ -1,0 +1,168 @@
+"""The training pipeline in-process: config errors, epsilon schedule, done expansion,
+determinism, NaN handling, checkpoint atomicity, and acting-time == loss-time Q-values."""
+
+from __future__ import annotations
+
+import csv
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+from tensordict import TensorDict
+
+from ergn_rl.training import builders as B
+from ergn_rl.training.agent_done import AgentDone
+from ergn_rl.training.checkpoint import load_checkpoint, save_checkpoint
+from ergn_rl.training.config import validate_config
+from ergn_rl.training.loop import NonFiniteLossError, train
+from tests.conftest import compose
+
+
+@pytest.mark.parametrize("override, field", [
+    ("train.gamma=1.5", "train.gamma"), ("train.lr=0", "train.lr"),
+    ("train.batch_size=0", "train.batch_size"), ("train.eps_end=0.95", "train.eps_end"),
+    ("train.loss=huber", "train.loss"), ("train.target_update=never", "train.target_update"),
+    ("algo.heads=3", "algo.heads"), ("algo.lstm_position=middle", "algo.lstm_position"),
+    ("env.batch=0", "env.batch"), ("device=tpu", "device"), ("seed=-1", "seed"),
+    ("collector.workers=0", "collector.workers"), ("logger.backend=mlflow", "logger.backend"),
+])
+def test_invalid_values_name_the_field(override, field):
+    with pytest.raises(ValueError, match=field.replace(".", r"\.")):
+        validate_config(compose([override]))
+
+
+@pytest.mark.parametrize("override, field", [("env.uavs=0", "uavs"), ("env.size=0", "size"),
+                                             ("env.comm_range=-1", "comm_range"),
+                                             ("env.energy_init=[40,20]", "energy_init")])
+def test_invalid_scenario_fails_before_any_file_is_written(override, field, tiny, tmp_path):
+    with pytest.raises(ValueError, match=field):
+        train(compose([*tiny, override]), tmp_path / "run")
+    assert not (tmp_path / "run" / "metrics.csv").exists()
+
+
+def test_scripted_algo_cannot_be_trained(tmp_path):
+    with pytest.raises(ValueError, match="ergn_rl.evaluate algo=frontier"):
+        train(compose(["algo=frontier"]), tmp_path)
+
+
+def test_prioritized_sampler_is_checked_at_config_time():
+    try:
+        from torchrl.data import PrioritizedSampler
+
+        PrioritizedSampler(8, alpha=0.6, beta=0.4)
+        available = True
+    except Exception:  # noqa: BLE001
+        available = False
+    cfg = compose(["train.sampler=prioritized"])
+    if available:
+        validate_config(cfg)
+    else:
+        with pytest.raises(ValueError, match="train.sampler"):
+            validate_config(cfg)
+
+
+def test_epsilon_is_one_while_filling_then_linear_to_the_floor():
+    t = compose(["train.init_random_frames=100", "train.eps_frames=1000", "train.eps_init=0.9",
+                 "train.eps_end=0.1"]).train
+    assert B.epsilon_at(0, t) == 1.0 and B.epsilon_at(99, t) == 1.0
+    assert B.epsilon_at(100, t) == pytest.approx(0.9)
+    assert B.epsilon_at(600, t) == pytest.approx(0.5)
+    assert B.epsilon_at(1100, t) == pytest.approx(0.1) == B.epsilon_at(10**9, t)
+
+
+def test_agent_done_expands_flags_and_scales_reward():
+    td = TensorDict({"next": {"done": torch.tensor([[True], [False]]),
+                              "terminated": torch.tensor([[False], [False]]),
+                              "agents": TensorDict({"reward": torch.full((2, 3, 1), 2.0)},
+                                                   [2, 3])}}, [2])
+    out = AgentDone(0.5)(td)
+    assert out["next", "agents", "done"].shape == (2, 3, 1)
+    assert out["next", "agents", "done"][0].all() and not out["next", "agents", "done"][1].any()
+    assert torch.equal(out["next", "agents", "train_reward"], torch.ones(2, 3, 1))
+    assert torch.equal(out["next", "agents", "reward"], torch.full((2, 3, 1), 2.0))
+
+
+def _metrics(run_dir):
+    with open(run_dir / "metrics.csv") as fh:
+        return [{k: r[k] for k in ("frames", "loss", "q_mean", "coverage", "episode_return")}
+                for r in csv.DictReader(fh)]
+
+
+def test_same_seed_same_metrics(tiny, tmp_path):
+    overrides = [*tiny, "algo=ergn_lstm", "eval.episodes=0", "logger=none", "seed=3"]
+    train(compose(overrides), tmp_path / "a")
+    train(compose(overrides), tmp_path / "b")
+    train(compose([*overrides[:-1], "seed=4"]), tmp_path / "c")
+    a, b, c = (_metrics(tmp_path / x) for x in "abc")
+    assert a == b
+    assert a != c
+
+
+def test_nan_loss_stops_with_a_clear_error_and_keeps_the_checkpoint(tiny, tmp_path):
+    run = tmp_path / "run"
+    train(compose([*tiny, "algo=dqn", "eval.episodes=0", "logger=none"]), run)
+    before = load_checkpoint(run)["counters"]
+    with pytest.raises(NonFiniteLossError, match="loss became"):
+        train(compose([*tiny, "algo=dqn", f"resume={run}", "train.total_frames=4000",
+                       "train.reward_scale=1e38"]), tmp_path / "other",
+              overrides=["train.total_frames=4000", "train.reward_scale=1e38"])
+    assert load_checkpoint(run)["counters"] == before
+
+
+def test_checkpoint_write_is_atomic(tmp_path, monkeypatch):
+    path = tmp_path / "ckpt.pt"
+    save_checkpoint(path, {"counters": {"frames": 1}})
+
+    def broken_save(obj, fh):
+        fh.write(b"partial")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(torch, "save", broken_save)
+    with pytest.raises(OSError):
+        save_checkpoint(path, {"counters": {"frames": 2}})
+    monkeypatch.undo()
+    assert torch.load(path, weights_only=True)["counters"]["frames"] == 1
+
+
+def test_lstm_loss_time_q_equals_acting_time_q(tiny):
+    """Transitions replayed from the buffer give the Q-values the policy acted with (the
+    stored hidden state is used, in step mode, even though DQNLoss runs in recurrent mode)."""
+    cfg = compose([*tiny, "algo=ergn_lstm"])
+    torch.manual_seed(0)
+    scenario = B.env_kwargs(cfg.env)
+    probe = B.make_env(scenario, 1)
+    value_net = B.make_value_net_from_cfg(cfg.algo, probe.base_env.obs_dim, "cpu")
+    primers = tuple(B.value_net_primers(value_net, probe.base_env.n_agents))
+    env = B.make_env(scenario, 4, "cpu", 0, primers)
+    actor = B.make_qvalue_actor(value_net, env.full_action_spec_unbatched)
+    with torch.no_grad():
+        rollout = env.rollout(20, actor)  # [4, 20]
+    batch = AgentDone(1.0)(rollout)
+    loss_module, _ = B.make_loss(actor, cfg.train)
+    flat = batch.select(*B.transition_keys(value_net)).reshape(-1)
+    perm = torch.randperm(flat.shape[0])
+    sample = flat[perm].clone()
+    acted = rollout.reshape(-1)[perm]["agents", "action_value"]
+    from torchrl.modules import set_recurrent_mode
+
+    with set_recurrent_mode(True), torch.no_grad():
+        replayed = value_net(sample.clone())["agents", "action_value"]
+    torch.testing.assert_close(replayed, acted)
+    loss = loss_module(sample)["loss"]
+    assert torch.isfinite(loss)
+    h = rollout["agents", "recurrent_state_h"]
+    assert h[:, 0].abs().sum() == 0 and h[:, 5].abs().sum() > 0  # zero at reset, then advances
+
+
+def test_resume_rejects_a_model_change(tiny, tmp_path):
+    run = tmp_path / "run"
+    train(compose([*tiny, "algo=dgn", "eval.episodes=0", "logger=none"]), run)
+    with pytest.raises(ValueError, match="algo.hidden"):
+        train(compose([*tiny, "algo=dgn", "algo.hidden=64", f"resume={run}"]), tmp_path / "x",
+              overrides=["algo.hidden=64"])
+
+
+def test_resolved_config_is_saved_with_the_run(tiny, tmp_path):
+    train(compose([*tiny, "algo=dqn", "eval.episodes=0", "logger=none"]), tmp_path)
+    saved = OmegaConf.load(tmp_path / "config.yaml")
+    assert saved.algo.name == "dqn" and saved.env.size == 8
