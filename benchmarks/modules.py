@@ -8,7 +8,7 @@ Usage::
 Inputs are hand-made (no environment import): N UAVs on random cells of an L x L grid with
 ``L = 30 * sqrt(N / 10)`` (the paper's density: 10 UAVs on 30 x 30), adjacency within Euclidean
 range 4, 20 % of the UAVs faulty; ``--dense`` keeps L = 30 for every N (many neighbours, large
-merged rescue groups). Prints a markdown table of median forward times (no grad, default model
+merged rescue groups). Prints a markdown table of min / median forward times (no grad, default model
 sizes).
 """
 
@@ -50,7 +50,7 @@ def make_batch(batch: int, n: int, dense: bool, device) -> TensorDict:
     )
 
 
-def timeit(fn, budget: float, min_repeats: int = 3, max_repeats: int = 50) -> tuple[float, int]:
+def timeit(fn, budget: float, min_repeats: int = 3, max_repeats: int = 50) -> list[float]:
     fn()  # warm-up
     times: list[float] = []
     start = time.perf_counter()
@@ -60,7 +60,7 @@ def timeit(fn, budget: float, min_repeats: int = 3, max_repeats: int = 50) -> tu
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
-    return statistics.median(times), len(times)
+    return times
 
 
 def main() -> None:
@@ -83,7 +83,9 @@ def main() -> None:
         f"# B={args.batch}, threads={args.threads}, device={device}, "
         f"{'dense 30x30' if args.dense else 'paper density'}, torch {torch.__version__}"
     )
-    print("| N | mean neighbours | " + " | ".join(f"{c} (ms)" for c in columns) + " |")
+    print("# each cell: min / median forward time in ms (repeats); min is the robust figure on a")
+    print("# shared machine, the median shows the interference")
+    print("| N | mean neighbours | " + " | ".join(columns) + " |")
     print("|---" * (len(columns) + 2) + "|")
     for n in args.n:
         td = make_batch(args.batch, n, args.dense, device)
@@ -93,8 +95,9 @@ def main() -> None:
             for col in columns:
                 module = builder if col == "rescue_mask" else nets[col]
                 fn = lambda module=module, td=td: module(td.clone())  # noqa: E731
-                median, reps = timeit(fn, args.budget)
-                cells.append(f"{median * 1e3:.2f} (x{reps})")
+                times = timeit(fn, args.budget)
+                best, median = min(times) * 1e3, statistics.median(times) * 1e3
+                cells.append(f"{best:.3g} / {median:.3g} (x{len(times)})")
         print(f"| {n} | {degree:.1f} | " + " | ".join(cells) + " |", flush=True)
 
 
