@@ -326,3 +326,21 @@ def test_lstm_primer_and_discovery():
     # parameters live in the registered nn.LSTM
     assert {k for k, _ in mod.named_parameters()} >= {"lstm.weight_ih_l0", "lstm.weight_hh_l1"}
     assert mod._lstm_module.lstm is mod.lstm
+
+
+# --------------------------------------------------------------------------- docstring examples
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["encoder", "rescue_mask", "attention", "recurrent", "q_head"],
+)
+def test_docstring_examples(name):
+    import doctest
+    import importlib
+    import sys
+
+    importlib.import_module(f"ergn_rl.modules.{name}")
+    module = sys.modules[f"ergn_rl.modules.{name}"]  # the package attribute may be a function
+    result = doctest.testmod(module, optionflags=doctest.ELLIPSIS)
+    assert result.failed == 0 and result.attempted > 0
