@@ -1,0 +1,219 @@
+"""Validation of the environment configuration (see ``../shared/SCENARIO.md`` for the fields).
+
+Every check raises :class:`ValueError` naming the field and what is allowed. Integers are never
+silently truncated: ``1.5`` is an error, ``2.0`` is accepted as ``2``. Hydra's ``ListConfig`` (and
+any other sequence) is accepted for ``energy_init``.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+
+__all__ = ["EnvConfig", "validate_config", "observation_dim", "position_bits"]
+
+
+def _as_int(name: str, value, *, low: int | None = None, high: int | None = None) -> int:
+    """``value`` as a Python int, or a ValueError naming ``name`` and the allowed range."""
+    rng = _range_text(low, high)
+    if isinstance(value, bool) or value is None:
+        raise ValueError(f"{name} must be an integer {rng}, got {value!r}")
+    if isinstance(value, torch.Tensor):
+        if value.numel() != 1:
+            raise ValueError(f"{name} must be an integer {rng}, got a tensor of shape "
+                             f"{tuple(value.shape)}")
+        value = value.item()
+    if isinstance(value, numbers.Integral):
+        out = int(value)
+    elif isinstance(value, numbers.Real):
+        v = float(value)
+        if not math.isfinite(v) or v != math.floor(v):
+            raise ValueError(f"{name} must be an integer {rng}, got {value!r} (non-integer values "
+                             "are not truncated)")
+        out = int(v)
+    else:
+        raise ValueError(f"{name} must be an integer {rng}, got {value!r}")
+    if (low is not None and out < low) or (high is not None and out > high):
+        raise ValueError(f"{name} must be an integer {rng}, got {out}")
+    return out
+
+
+def _as_real(name: str, value, *, low: float = 0.0, strict: bool = False,
+             allow_inf: bool = True) -> float:
+    """``value`` as a float ``>= low`` (``> low`` when strict), or a ValueError."""
+    rel = ">" if strict else ">="
+    what = f"a real number {rel} {low:g}" + ("" if allow_inf else " (finite)")
+    if isinstance(value, bool) or value is None:
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+    if isinstance(value, torch.Tensor):
+        if value.numel() != 1:
+            raise ValueError(f"{name} must be {what}, got a tensor of shape {tuple(value.shape)}")
+        value = value.item()
+    if not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+    v = float(value)
+    if math.isnan(v) or (not allow_inf and math.isinf(v)):
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+    if v < low or (strict and v == low):
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+    return v
+
+
+def _range_text(low, high) -> str:
+    if low is not None and high is not None:
+        return f"in [{low}, {high}]"
+    if low is not None:
+        return f">= {low}"
+    if high is not None:
+        return f"<= {high}"
+    return ""
+
+
+def _sq_threshold(r: float, cap: int) -> int:
+    """Largest integer ``d2`` with ``d2 <= r**2`` (``r**2`` in float64), capped at ``cap``.
+
+    Squared distances between cells are integers, so ``d2 <= r**2`` is exactly ``d2 <= thr``.
+    """
+    if math.isinf(r):
+        return cap
+    return min(cap, math.floor(r * r))
+
+
+def position_bits(size: int) -> int:
+    """Number of bits of the binary x (or y) code: ``ceil(log2 size)``, at least 1."""
+    return max(1, (int(size) - 1).bit_length())
+
+
+def observation_dim(size: int = 30, view_radius: int = 1, **_) -> int:
+    """Length of one UAV's observation for this configuration (43 at the defaults)."""
+    size = _as_int("size", size, low=1)
+    view_radius = _as_int("view_radius", view_radius, low=0)
+    return 2 + 2 * position_bits(size) + (2 * view_radius + 1) ** 2 + 9 + 9 + 4
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """A validated configuration; ``comm_d2`` and ``rescue_d2`` are the exact integer thresholds
+    on squared distances."""
+
+    size: int
+    uavs: int
+    max_steps: int
+    comm_range: float
+    explore_radius: int
+    energy_low: int
+    energy_high: int
+    energy_cost: int
+    rescue_range: float
+    rescue_energy: int
+    new_cell_reward: float
+    barrier_penalty: float
+    global_scale: float
+    view_radius: int
+    sense_radius: int
+    batch_size: torch.Size
+    comm_d2: int
+    rescue_d2: int
+
+    @property
+    def n_cells(self) -> int:
+        return self.size * self.size
+
+    @property
+    def n_worlds(self) -> int:
+        return math.prod(self.batch_size)
+
+    @property
+    def energy_norm(self) -> int:
+        """Energy is divided by this in the observation: ``max(energy_init[1], rescue_energy)``."""
+        return max(self.energy_high, self.rescue_energy, 1)
+
+    @property
+    def obs_dim(self) -> int:
+        return observation_dim(self.size, self.view_radius)
+
+    @property
+    def bits(self) -> int:
+        return position_bits(self.size)
+
+
+def _as_batch_size(value) -> torch.Size:
+    if value is None:
+        return torch.Size([])
+    if isinstance(value, numbers.Integral) and not isinstance(value, bool):
+        dims = [value]
+    elif isinstance(value, torch.Size):
+        dims = list(value)
+    elif isinstance(value, Sequence) and not isinstance(value, (str, bytes)):
+        dims = list(value)
+    elif hasattr(value, "__iter__") and not isinstance(value, (str, bytes)):  # ListConfig & co.
+        dims = list(value)
+    else:
+        raise ValueError(f"batch_size must be (), an int or a sequence of ints >= 1, got {value!r}")
+    out = [_as_int(f"batch_size[{i}]", d, low=1) for i, d in enumerate(dims)]
+    return torch.Size(out)
+
+
+def _as_energy_range(value) -> tuple[int, int]:
+    msg = "energy_init must be a sequence [low, high] of two integers with 1 <= low <= high"
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+        raise ValueError(f"{msg}, got {value!r}")
+    if isinstance(value, torch.Tensor):
+        value = value.tolist()
+    items = list(value)
+    if len(items) != 2:
+        raise ValueError(f"{msg}, got {len(items)} value(s): {items!r}")
+    low = _as_int("energy_init[0] (low)", items[0], low=1)
+    high = _as_int("energy_init[1] (high)", items[1], low=1)
+    if low > high:
+        raise ValueError(f"{msg}, got a reversed range [{low}, {high}]")
+    return low, high
+
+
+def validate_config(
+    size=30,
+    uavs=10,
+    max_steps=200,
+    comm_range=4.0,
+    explore_radius=0,
+    energy_init=(20, 40),
+    energy_cost=1,
+    rescue_range=1.0,
+    rescue_energy=20,
+    new_cell_reward=10.0,
+    barrier_penalty=10.0,
+    global_scale=100.0,
+    view_radius=1,
+    sense_radius=5,
+    batch_size=(),
+) -> EnvConfig:
+    """Check every field; returns an :class:`EnvConfig` or raises ``ValueError``."""
+    size = _as_int("size", size, low=1)
+    n_cells = size * size
+    uavs = _as_int("uavs", uavs, low=1, high=n_cells)
+    max_steps = _as_int("max_steps", max_steps, low=1)
+    comm_range = _as_real("comm_range", comm_range)
+    explore_radius = _as_int("explore_radius", explore_radius, low=0)
+    low, high = _as_energy_range(energy_init)
+    energy_cost = _as_int("energy_cost", energy_cost, low=0)
+    rescue_range = _as_real("rescue_range", rescue_range)
+    rescue_energy = _as_int("rescue_energy", rescue_energy, low=0)
+    new_cell_reward = _as_real("new_cell_reward", new_cell_reward, allow_inf=False)
+    barrier_penalty = _as_real("barrier_penalty", barrier_penalty, allow_inf=False)
+    global_scale = _as_real("global_scale", global_scale, strict=True)
+    view_radius = _as_int("view_radius", view_radius, low=0)
+    sense_radius = _as_int("sense_radius", sense_radius, low=0)
+    batch_size = _as_batch_size(batch_size)
+    cap = 2 * n_cells + 1  # above any squared distance on the map
+    return EnvConfig(
+        size=size, uavs=uavs, max_steps=max_steps, comm_range=comm_range,
+        explore_radius=explore_radius, energy_low=low, energy_high=high, energy_cost=energy_cost,
+        rescue_range=rescue_range, rescue_energy=rescue_energy, new_cell_reward=new_cell_reward,
+        barrier_penalty=barrier_penalty, global_scale=global_scale, view_radius=view_radius,
+        sense_radius=sense_radius, batch_size=batch_size,
+        comm_d2=_sq_threshold(comm_range, cap), rescue_d2=_sq_threshold(rescue_range, cap),
+    )

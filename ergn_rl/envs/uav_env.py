@@ -1,0 +1,579 @@
+"""The vectorised multi-UAV ground-exploration environment (TorchRL ``EnvBase``).
+
+The rules, the step order and the emitted keys follow ``../shared/SCENARIO.md`` exactly; see
+``docs/environment.md`` for a summary, the key table and the observation layout.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from .config import EnvConfig, observation_dim, validate_config
+from .observation import (
+    N_BUCKETS,
+    ObservationBuilder,
+    ObservationTables,
+    cell_coords,
+    observation_layout,
+    sat_from_explored,
+    square_offsets,
+)
+
+__all__ = ["UAVExplorationEnv"]
+
+# action -> (dx, dy): 0 forward (y+1), 1 backward (y-1), 2 left (x-1), 3 right (x+1), 4 hover
+MOVES = ((0, 1), (0, -1), (-1, 0), (1, 0), (0, 0))
+N_ACTIONS = 5
+GIVEN_STATE_KEYS = (("agents", "position"), ("agents", "energy"))
+
+
+class UAVExplorationEnv(EnvBase):
+    """L x L grid, N UAVs with batteries, faults and rescues; ``batch_size`` worlds at once.
+
+    Args:
+        size, uavs, max_steps, comm_range, explore_radius, energy_init, energy_cost,
+        rescue_range, rescue_energy, new_cell_reward, barrier_penalty, global_scale: the
+            scenario fields of ``SCENARIO.md`` with its defaults.
+        view_radius: radius of the explored-map patch in the observation (``(2v+1)^2`` values).
+        sense_radius: reach of the four frontier rectangles in the observation.
+        batch_size: the worlds stepped together: ``()``, an int, or a sequence of ints.
+        device: where every tensor lives (CPU or CUDA, unchanged code).
+        seed: seeds the private generator (``None``: drawn from torch's global generator).
+        render_mode: ``None`` or ``"rgb_array"``; :meth:`render` works in both.
+
+    Emitted keys (``*B`` = ``batch_size``, ``N`` = ``uavs``, ``L`` = ``size``):
+    ``("agents", "observation")`` float32 ``[*B, N, obs_dim]``, ``("agents", "adjacency")`` bool
+    ``[*B, N, N]`` (no self loops), ``("agents", "status")`` bool ``[*B, N]``,
+    ``("agents", "energy")`` int64 ``[*B, N]``, ``("agents", "position")`` int64 ``[*B, N, 2]``,
+    ``("agents", "reward")`` float32 ``[*B, N, 1]`` (step only), ``"done"``, ``"terminated"``,
+    ``"truncated"`` bool ``[*B, 1]``, ``"explored"`` bool ``[*B, L, L]`` indexed ``[x, y]``,
+    ``"coverage"``, ``"repaired"``, ``"faults"`` int64 ``[*B, 1]``. Input: ``("agents",
+    "action")`` int64 ``[*B, N]`` in ``0..4`` (a one-hot ``[*B, N, 5]`` is accepted too).
+
+    Observation layout (float32, per UAV; 43 values at the defaults): energy / max(energy_init[1],
+    rescue_energy) (1); status 0/1 (1); x in binary, MSB first (ceil(log2 L), 5); y likewise (5);
+    explored patch of radius ``view_radius`` (1 explored, 0 unexplored, -1 off-map; 9); healthy
+    other UAVs within comm_range counted by (sign dx, sign dy) in a 3x3 grid, / N (9); the same
+    for faulty ones (9); fraction of unexplored cells in the north/south/west/east rectangles of
+    reach ``sense_radius`` (4). See :mod:`ergn_rl.envs.observation`.
+
+    Reset: a reset tensordict may carry ``("agents", "position")`` and/or ``("agents", "energy")``
+    to start from those values, and TorchRL's ``"_reset"`` mask ``[*B, 1]`` to reset only some
+    worlds. Faulty-at-reset UAVs (given energy 0) explore nothing at reset.
+    """
+
+    batch_locked = True
+    # reset(td, set_state=True) starts from the td's ("agents", "position") / ("agents", "energy")
+    _supports_set_state = True
+
+    def __init__(
+        self,
+        size: int = 30,
+        uavs: int = 10,
+        max_steps: int = 200,
+        comm_range: float = 4.0,
+        explore_radius: int = 0,
+        energy_init=(20, 40),
+        energy_cost: int = 1,
+        rescue_range: float = 1.0,
+        rescue_energy: int = 20,
+        new_cell_reward: float = 10.0,
+        barrier_penalty: float = 10.0,
+        global_scale: float = 100.0,
+        view_radius: int = 1,
+        sense_radius: int = 5,
+        batch_size=(),
+        device="cpu",
+        seed: int | None = None,
+        render_mode: str | None = None,
+    ):
+        cfg = validate_config(
+            size=size, uavs=uavs, max_steps=max_steps, comm_range=comm_range,
+            explore_radius=explore_radius, energy_init=energy_init, energy_cost=energy_cost,
+            rescue_range=rescue_range, rescue_energy=rescue_energy,
+            new_cell_reward=new_cell_reward, barrier_penalty=barrier_penalty,
+            global_scale=global_scale, view_radius=view_radius, sense_radius=sense_radius,
+            batch_size=batch_size,
+        )
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
+            raise ValueError(f"seed must be an int or None, got {seed!r}")
+        super().__init__(device=torch.device(device), batch_size=cfg.batch_size)
+        self.config: EnvConfig = cfg
+        self.render_mode = render_mode
+        self.n_agents = cfg.uavs
+        self.obs_dim = cfg.obs_dim
+        self._W = cfg.n_worlds
+        self._agent_batch = torch.Size((*cfg.batch_size, cfg.uavs))
+        self._build_constants()
+        self._make_specs()
+        self._gen = torch.Generator(device=self.device)
+        self.set_seed(seed)
+        self._init_state()
+
+    # ------------------------------------------------------------------ public helpers
+    @staticmethod
+    def observation_dim(size: int = 30, view_radius: int = 1, **_) -> int:
+        """``obs_dim`` for a configuration, without building an environment."""
+        return observation_dim(size=size, view_radius=view_radius)
+
+    @property
+    def observation_layout(self) -> list[tuple[str, int, int]]:
+        """``[(name, start, stop), ...]``: where each feature sits in the observation."""
+        return observation_layout(self.config)
+
+    @property
+    def size(self) -> int:
+        return self.config.size
+
+    # ------------------------------------------------------------------ set-up
+    def _build_constants(self) -> None:
+        cfg, dev, W = self.config, self.device, self._W
+        L, N = cfg.size, cfg.uavs
+        C = L * L
+        self._L, self._N, self._C = L, N, C
+        t = self._tables = ObservationTables(cfg, dev)
+        xs, ys = cell_coords(L)
+        # moving: next cell and barrier hit per (cell, action), index cell * 5 + action
+        mv = torch.tensor(MOVES)
+        nx, ny = xs[:, None] + mv[:, 0], ys[:, None] + mv[:, 1]
+        inb = (nx >= 0) & (nx < L) & (ny >= 0) & (ny < L)
+        nxt = torch.where(inb, nx * L + ny, torch.arange(C)[:, None])
+        self._next_cell = nxt.reshape(-1).to(dev)
+        self._hit = (~inb).reshape(-1).to(torch.float32).to(dev)
+        self._pos_tbl = torch.stack([xs, ys], 1).to(dev)  # [C, 2] int64
+        # exploring: the square of radius explore_radius; off-map cells -> the marker (index C)
+        dx, dy = square_offsets(cfg.explore_radius)
+        self._K = K = dx.numel()
+        tx, ty = xs[:, None] + dx, ys[:, None] + dy
+        on = (tx >= 0) & (tx < L) & (ty >= 0) & (ty < L)
+        self._explore_idx = torch.where(on, tx * L + ty, C).to(dev)  # [C, K]
+        # summed-area-table update rows: step_x[c] = (x_c < X), step_y[c] = (y_c < Y) for
+        # X, Y = 0..L; row C (the off-map marker) and rows C+1.. (not a first discovery) are zero
+        ar = torch.arange(L + 1)
+        step_x = (xs[:, None] < ar).to(torch.float32)
+        step_y = (ys[:, None] < ar).to(torch.float32)
+        zeros = torch.zeros(C + 2, L + 1)
+        self._sat_rows_x = torch.cat([step_x, zeros]).to(dev)  # [2C+2, L+1]
+        self._sat_rows_y = torch.cat([step_y, zeros[:1]]).to(dev)  # [C+1, L+1]
+        # rescue: a healthy UAV within rescue_range. Either stamp the cells around rescuers on a
+        # map (a stencil per cell; cheap when the stencil is small) or compare all pairs.
+        sx, sy = square_offsets(min(L - 1, math.isqrt(cfg.rescue_d2)))
+        keep = sx * sx + sy * sy <= cfg.rescue_d2
+        sx, sy = sx[keep], sy[keep]
+        self._use_stencil = sx.numel() <= 4 * N
+        if self._use_stencil:
+            rx, ry = xs[:, None] + sx, ys[:, None] + sy
+            on = (rx >= 0) & (rx < L) & (ry >= 0) & (ry < L)
+            st = torch.where(on, rx * L + ry, C)
+            # rows C.. are for UAVs that cannot rescue: every entry is the marker
+            self._stencil = torch.cat([st, torch.full_like(st, C)]).to(dev)  # [2C, S]
+        near = t.pair_d2 <= cfg.rescue_d2
+        self._pair_near = torch.cat([near, torch.zeros_like(near)]).to(dev)
+        self._recip = torch.cat([torch.zeros(1), 1.0 / torch.arange(1, N * K + 1)]).to(dev)
+        # offsets of each UAV's world in the flat buffers
+        wn = torch.arange(W * N, device=dev) // N
+        self._map_off = wn * (C + 1)  # [W*N]
+        self._map_off_k = self._map_off.view(W * N, 1)
+        self._sat_off = (wn * t.sat_stride).view(W * N, 1)
+        self._entry_ids = torch.arange(W * N * K, device=dev)
+        self._builder = ObservationBuilder(t, W, dev)
+        self._sat_a = torch.empty(W * N * K, L + 1, device=dev)
+        self._sat_c = torch.empty(W * N * K, L + 1, device=dev)
+
+    def _make_specs(self) -> None:
+        cfg, dev = self.config, self.device
+        B, N, L, D = tuple(cfg.batch_size), cfg.uavs, cfg.size, cfg.obs_dim
+        agent_shape = (*B, N)
+        self.observation_spec = Composite(
+            agents=Composite(
+                observation=Unbounded((*B, N, D), dtype=torch.float32, device=dev),
+                adjacency=Categorical(2, (*B, N, N), dtype=torch.bool, device=dev),
+                status=Categorical(2, agent_shape, dtype=torch.bool, device=dev),
+                energy=Unbounded(agent_shape, dtype=torch.int64, device=dev),
+                position=Bounded(0, L - 1, (*B, N, 2), dtype=torch.int64, device=dev),
+                shape=agent_shape, device=dev,
+            ),
+            explored=Categorical(2, (*B, L, L), dtype=torch.bool, device=dev),
+            coverage=Bounded(0, L * L, (*B, 1), dtype=torch.int64, device=dev),
+            repaired=Unbounded((*B, 1), dtype=torch.int64, device=dev),
+            faults=Unbounded((*B, 1), dtype=torch.int64, device=dev),
+            shape=B, device=dev,
+        )
+        self.action_spec = Composite(
+            agents=Composite(
+                action=Categorical(N_ACTIONS, agent_shape, dtype=torch.int64, device=dev),
+                shape=agent_shape, device=dev,
+            ),
+            shape=B, device=dev,
+        )
+        self.reward_spec = Composite(
+            agents=Composite(
+                reward=Unbounded((*B, N, 1), dtype=torch.float32, device=dev),
+                shape=agent_shape, device=dev,
+            ),
+            shape=B, device=dev,
+        )
+        self.done_spec = Composite(
+            done=Categorical(2, (*B, 1), dtype=torch.bool, device=dev),
+            terminated=Categorical(2, (*B, 1), dtype=torch.bool, device=dev),
+            truncated=Categorical(2, (*B, 1), dtype=torch.bool, device=dev),
+            shape=B, device=dev,
+        )
+
+    def _init_state(self) -> None:
+        W, N, C, L, dev = self._W, self._N, self._C, self._L, self.device
+        # explored maps: per world C cells (0/1) + one off-map marker (-1), flat int8
+        self._map = torch.zeros(W * (C + 1), dtype=torch.int8, device=dev)
+        self._map.view(W, C + 1)[:, C] = -1
+        self._count_buf = torch.zeros(W * (C + 1), dtype=torch.int32, device=dev)
+        self._claim_buf = torch.zeros(W * (C + 1), dtype=torch.int64, device=dev)
+        self._stamp_buf = torch.zeros(W * (C + 1), dtype=torch.int64, device=dev)
+        self._stamp = 0
+        self._cell = torch.zeros(W, N, dtype=torch.int64, device=dev)
+        self._energy = torch.zeros(W, N, dtype=torch.int64, device=dev)
+        self._sat = torch.zeros(W, L + 1, L + 1, dtype=torch.float32, device=dev)
+        zero = torch.zeros(W, 1, dtype=torch.int64, device=dev)
+        self._coverage, self._repaired, self._faults, self._t = zero, zero, zero, zero
+        false = torch.zeros(W, 1, dtype=torch.bool, device=dev)
+        self._terminated, self._truncated = false, false
+        # a placeholder state (no random draw, so that the seed's first episode is the first reset)
+        cell = torch.arange(N, device=dev).expand(W, N)
+        energy = torch.full((W, N), self.config.energy_high, dtype=torch.int64, device=dev)
+        self._reset_worlds(None, cell, energy)
+
+    def _set_seed(self, seed: int | None) -> None:
+        if seed is None:
+            seed = int(torch.randint(0, 2**62, (), dtype=torch.int64).item())
+        self._gen.manual_seed(int(seed))
+
+    # ------------------------------------------------------------------ state views
+    @property
+    def explored(self) -> torch.Tensor:
+        """The explored maps ``[W, L, L]`` bool (a view of the internal state: do not modify)."""
+        W, C, L = self._W, self._C, self._L
+        return self._map.view(W, C + 1)[:, :C].view(torch.bool).view(W, L, L)
+
+    @property
+    def positions(self) -> torch.Tensor:
+        """``[W, N, 2]`` int64 positions of the current state (flattened batch)."""
+        return self._pos_tbl.index_select(0, self._cell.view(-1)).view(self._W, self._N, 2)
+
+    # ------------------------------------------------------------------ reset
+    def _check_given(self, value, name: str, shape: tuple) -> torch.Tensor:
+        if not isinstance(value, torch.Tensor):
+            value = torch.as_tensor(value)
+        value = value.to(self.device)
+        if tuple(value.shape) != shape:
+            raise ValueError(f"reset: ('agents', '{name}') must have shape {shape}, "
+                             f"got {tuple(value.shape)}")
+        if value.dtype == torch.bool or value.is_complex():
+            raise ValueError(f"reset: ('agents', '{name}') must be integer, got {value.dtype}")
+        if value.is_floating_point():
+            if not bool(torch.isfinite(value).all()) or bool((value != value.round()).any()):
+                raise ValueError(f"reset: ('agents', '{name}') must hold integers, got "
+                                 "non-integer values")
+        return value.to(torch.int64)
+
+    def _input_td_has_state(self, tensordict: TensorDictBase | None) -> bool:
+        if tensordict is None:
+            return False
+        return any(tensordict.get(k, None) is not None for k in GIVEN_STATE_KEYS)
+
+    def _reset(self, tensordict: TensorDictBase | None = None, set_state: bool | None = None,
+               **kwargs) -> TensorDictBase:
+        B, N, W, L = tuple(self.batch_size), self._N, self._W, self._L
+        mask = cell = energy = None
+        if tensordict is not None and set_state is not False:
+            p = tensordict.get(("agents", "position"), None)
+            if p is not None:
+                pos = self._check_given(p, "position", (*B, N, 2)).reshape(W, N, 2)
+                if bool(((pos < 0) | (pos >= L)).any()):
+                    raise ValueError(f"reset: ('agents', 'position') must lie on the map, "
+                                     f"0 <= x, y < {L}")
+                cell = pos[..., 0] * L + pos[..., 1]
+            e = tensordict.get(("agents", "energy"), None)
+            if e is not None:
+                energy = self._check_given(e, "energy", (*B, N)).reshape(W, N)
+                if bool((energy < 0).any()):
+                    raise ValueError("reset: ('agents', 'energy') must be >= 0")
+        if tensordict is not None:
+            r = tensordict.get("_reset", None)
+            if r is not None:
+                mask = r.to(self.device).reshape(W, -1).any(-1)
+        self._reset_worlds(mask, cell, energy)
+        return self._pack(self._observe_state(), reward=None)
+
+    def _reset_worlds(self, mask, cell, energy) -> None:
+        """Reset the worlds where ``mask`` ([W] bool, None = all) is True, from the given
+        ``cell`` / ``energy`` ([W, N]) where not None, sampled otherwise."""
+        cfg, W, N, C, dev = self.config, self._W, self._N, self._C, self.device
+        if mask is None:
+            sel = torch.arange(W, device=dev)
+            mask = torch.ones(W, dtype=torch.bool, device=dev)
+        else:
+            mask = mask.to(torch.bool)
+            sel = mask.nonzero().squeeze(1)
+        n = int(sel.numel())
+        if n == 0:
+            return
+        if cell is None:
+            keys = torch.rand(n, C, generator=self._gen, device=dev)
+            cell = keys.topk(N, dim=1).indices
+        else:
+            cell = cell.index_select(0, sel)
+        if energy is None:
+            energy = torch.randint(cfg.energy_low, cfg.energy_high + 1, (n, N),
+                                   generator=self._gen, device=dev, dtype=torch.int64)
+        else:
+            energy = energy.index_select(0, sel)
+        self._cell = self._cell.index_copy(0, sel, cell)
+        self._energy = self._energy.index_copy(0, sel, energy)
+        # explored map: clear the reset worlds, then every UAV explores around itself
+        mp = self._map.view(W, C + 1)
+        mp[:, :C].masked_fill_(mask.view(W, 1), 0)
+        idx = self._explore_index(self._cell.view(-1))
+        val = self._map.index_select(0, idx)
+        reset_entry = mask.repeat_interleave(N * self._K)
+        src = torch.where(reset_entry & (val == 0), torch.ones_like(val), val)
+        self._map.index_copy_(0, idx, src)
+        cov = mp[:, :C].sum(1, keepdim=True, dtype=torch.int64)
+        m1 = mask.view(W, 1)
+        self._coverage = torch.where(m1, cov, self._coverage)
+        sat = sat_from_explored(self.explored.index_select(0, sel))
+        self._sat = self._sat.index_copy(0, sel, sat)
+        zero = torch.zeros((), dtype=torch.int64, device=dev)
+        self._repaired = torch.where(m1, zero, self._repaired)
+        self._faults = torch.where(m1, zero, self._faults)
+        self._t = torch.where(m1, zero, self._t)
+        self._terminated = self._terminated & ~m1
+        self._truncated = self._truncated & ~m1
+
+    # ------------------------------------------------------------------ step
+    def _explore_index(self, cell: torch.Tensor) -> torch.Tensor:
+        """Flat map indices ``[W*N*K]`` of the cells the UAVs on ``cell`` ([W*N]) explore."""
+        if self._K == 1:
+            return cell + self._map_off
+        return (self._explore_idx.index_select(0, cell) + self._map_off_k).view(-1)
+
+    def _parse_action(self, tensordict: TensorDictBase) -> torch.Tensor:
+        B, N, W = tuple(self.batch_size), self._N, self._W
+        a = tensordict.get(("agents", "action"), None)
+        if a is None:
+            raise ValueError("step: missing ('agents', 'action')")
+        if not isinstance(a, torch.Tensor):
+            a = torch.as_tensor(a, device=self.device)
+        if tuple(a.shape) == (*B, N, N_ACTIONS):  # one-hot
+            if a.dtype == torch.bool:
+                a = a.to(torch.int64)
+            ok = ((a == 0) | (a == 1)).all() & (a.sum(-1) == 1).all()
+            if not bool(ok):
+                raise ValueError(f"step: a one-hot ('agents', 'action') of shape "
+                                 f"{(*B, N, N_ACTIONS)} must have exactly one 1 per UAV")
+            return a.argmax(-1).reshape(W * N)
+        if tuple(a.shape) != (*B, N):
+            raise ValueError(f"step: ('agents', 'action') must have shape {(*B, N)} (integers "
+                             f"0..4) or {(*B, N, N_ACTIONS)} (one-hot), got {tuple(a.shape)}")
+        if a.dtype == torch.bool or a.is_complex():
+            raise ValueError(f"step: ('agents', 'action') must be integer (0..4), got {a.dtype}")
+        if a.is_floating_point():
+            if not bool(torch.isfinite(a).all()) or bool((a != a.round()).any()):
+                raise ValueError("step: ('agents', 'action') must hold integers 0..4, got "
+                                 "non-integer values")
+        lo, hi = torch.aminmax(a)
+        lo_hi = torch.stack([lo, hi]).tolist()
+        if lo_hi[0] < 0 or lo_hi[1] >= N_ACTIONS:
+            raise ValueError(f"step: ('agents', 'action') must be in 0..{N_ACTIONS - 1}, got "
+                             f"values in [{lo_hi[0]}, {lo_hi[1]}]")
+        if a.dtype != torch.int64:
+            a = a.to(torch.int64)
+        return a.reshape(W * N)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        out = self._raw_step(self._parse_action(tensordict))
+        return self._pack(out, reward=out["reward"])
+
+    def _raw_step(self, action: torch.Tensor) -> dict:
+        """One step of every world, without TorchRL: ``action`` int64 ``[W*N]`` (or ``[W, N]``),
+        already valid (0..4). Updates the state; returns a dict of flat tensors (``obs``
+        ``[W*N, D]``, ``adj``, ``status``, ``energy``, ``position``, ``reward`` ``[W, N]``,
+        ``explored``, ``coverage``, ``repaired``, ``faults``, ``terminated``, ``truncated``).
+        """
+        cfg = self.config
+        W, N, L, C, K = self._W, self._N, self._L, self._C, self._K
+        cell0 = self._cell.view(-1)
+        e0 = self._energy.view(-1)
+        h0 = e0 > 0
+        # 1. move (a faulty UAV hovers: action 4, never a hit)
+        ca = cell0 * 5 + 4
+        ca -= (4 - action.view(-1)) * h0
+        cell = self._next_cell.index_select(0, ca)
+        hit = self._hit.index_select(0, ca)
+        # 2. spend
+        e1 = (e0 - h0 * cfg.energy_cost).clamp_min_(0) if cfg.energy_cost else e0
+        h1 = e1 > 0
+        faulted = h0 & ~h1
+        # 3. explore: count the explorers of each new cell, elect one entry per cell to count it
+        gcell = cell + self._map_off
+        if K == 1:
+            local, idx = cell, gcell
+        else:
+            local = self._explore_idx.index_select(0, cell)  # [M, K]
+            idx = (local + self._map_off_k).view(-1)
+            local = local.view(-1)
+        mp = self._map
+        val = mp.index_select(0, idx)
+        new = val == 0
+        new = new & h0 if K == 1 else (new.view(-1, K) & h0.unsqueeze(1)).view(-1)
+        cb = self._count_buf
+        cb.index_add_(0, idx, new.to(torch.int32))
+        cnt = cb.index_select(0, idx)
+        cb.index_fill_(0, idx, 0)
+        ids = self._entry_ids
+        self._claim_buf.index_copy_(0, idx, ids)
+        first = new & (self._claim_buf.index_select(0, idx) == ids)
+        mp.index_copy_(0, idx, val | (cnt > 0).to(torch.int8))
+        share = self._recip.index_select(0, cnt) * new
+        if K > 1:
+            share = share.view(W * N, K).sum(1)
+        coverage = self._coverage + first.view(W, -1).sum(1, keepdim=True)
+        # the summed-area table of the unexplored map loses the new cells
+        rows_x = local + (~first) * (C + 1)
+        a = torch.index_select(self._sat_rows_x, 0, rows_x, out=self._sat_a)
+        c = torch.index_select(self._sat_rows_y, 0, local, out=self._sat_c)
+        self._sat.baddbmm_(a.view(W, N * K, L + 1).transpose(1, 2), c.view(W, N * K, L + 1),
+                           alpha=-1.0)
+        # 4. rescue: rescuers are the UAVs healthy after spending
+        if cfg.rescue_energy > 0:
+            rescued = self._rescued(cell, gcell, h1)
+            energy = e1 + (cfg.rescue_energy - e1) * rescued
+        else:
+            rescued = torch.zeros_like(h1)
+            energy = e1
+        status = energy > 0
+        # 5. reward
+        glob = (coverage - C).to(torch.float32).mul_(1.0 / cfg.global_scale)  # [W, 1]
+        reward = share.mul_(cfg.new_cell_reward).add_(hit, alpha=-cfg.barrier_penalty)
+        reward = reward.view(W, N).add_(glob)
+        # 6. end, commit
+        self._cell = cell.view(W, N)
+        self._energy = energy.view(W, N)
+        self._coverage = coverage
+        self._faults = self._faults + faulted.view(W, N).sum(1, keepdim=True)
+        self._repaired = self._repaired + rescued.view(W, N).sum(1, keepdim=True)
+        self._t = self._t + 1
+        self._truncated = self._t >= cfg.max_steps
+        self._terminated = coverage >= C
+        # 7. observe
+        out = self._observe(cell, energy, status)
+        out["reward"] = reward
+        return out
+
+    def _rescued(self, cell, gcell, h1) -> torch.Tensor:
+        """Faulty UAVs with a rescuer (healthy after spending) within rescue_range."""
+        W, N, C = self._W, self._N, self._C
+        if self._use_stencil:
+            # every rescuer stamps the cells within rescue_range; faulty UAVs read their cell
+            self._stamp += 1
+            rows = cell + (~h1) * C
+            marks = (self._stencil.index_select(0, rows) + self._map_off_k).view(-1)
+            self._stamp_buf.index_fill_(0, marks, self._stamp)
+            return (self._stamp_buf.index_select(0, gcell) == self._stamp) & ~h1
+        t = self._tables
+        u = t.u.index_select(0, cell).view(W, N)
+        uj = (~h1).view(W, N).to(torch.int32).mul_(t.rel_span).add_(t.rel_const).add_(u)
+        near = self._pair_near.index_select(0, (uj.unsqueeze(1) - u.unsqueeze(2)).view(-1))
+        return near.view(W * N, N).any(1) & ~h1
+
+    def _observe_state(self) -> dict:
+        cell = self._cell.view(-1)
+        energy = self._energy.view(-1)
+        return self._observe(cell, energy, energy > 0)
+
+    def _observe(self, cell, energy, status) -> dict:
+        t, b, W, N, C = self._tables, self._builder, self._W, self._N, self._C
+        u = t.u.index_select(0, cell).view(W, N)
+        code8 = b.pair_codes(u, status)
+        obs = b.build(cell, energy, status, code8, self._map, self._map_off_k, self._sat,
+                      self._sat_off)
+        explored = self._map.view(W, C + 1)[:, :C].view(torch.bool)
+        return {
+            "obs": obs,
+            "adj": code8 < N_BUCKETS,
+            "status": status,
+            "energy": energy,
+            "position": self._pos_tbl.index_select(0, cell),
+            "explored": explored.clone(memory_format=torch.contiguous_format),
+            "coverage": self._coverage,
+            "repaired": self._repaired,
+            "faults": self._faults,
+            "terminated": self._terminated,
+            "truncated": self._truncated,
+        }
+
+    # ------------------------------------------------------------------ output
+    def _pack(self, out: dict, reward) -> TensorDictBase:
+        B, N, L = self.batch_size, self._N, self._L
+        agents = {
+            "observation": out["obs"].view(*B, N, self.obs_dim),
+            "adjacency": out["adj"].view(*B, N, N),
+            "status": out["status"].view(*B, N),
+            "energy": out["energy"].view(*B, N),
+            "position": out["position"].view(*B, N, 2),
+        }
+        if reward is not None:
+            agents["reward"] = reward.view(*B, N, 1)
+        term, trunc = out["terminated"], out["truncated"]
+        root = {
+            "agents": TensorDict._new_unsafe(agents, batch_size=self._agent_batch,
+                                             device=self.device),
+            "done": (term | trunc).view(*B, 1),
+            "terminated": term.view(*B, 1),
+            "truncated": trunc.view(*B, 1),
+            "explored": out["explored"].view(*B, L, L),
+            "coverage": out["coverage"].view(*B, 1),
+            "repaired": out["repaired"].view(*B, 1),
+            "faults": out["faults"].view(*B, 1),
+        }
+        return TensorDict._new_unsafe(root, batch_size=self.batch_size, device=self.device)
+
+    # ------------------------------------------------------------------ rendering
+    def render(self, world=0) -> np.ndarray:
+        """RGB frame (``np.uint8 [H, W, 3]``) of one world in its current state."""
+        from .render import render_frame
+
+        W = self._W
+        if isinstance(world, (tuple, list)):
+            world = int(np.ravel_multi_index(tuple(world), tuple(self.batch_size)))
+        world = int(world)
+        if not 0 <= world < W:
+            raise ValueError(f"render: world must be in [0, {W - 1}], got {world}")
+        pos = self.positions[world]
+        d = pos.unsqueeze(0) - pos.unsqueeze(1)
+        adj = ((d * d).sum(-1) <= self.config.comm_d2) & ~torch.eye(self._N, dtype=torch.bool,
+                                                                     device=self.device)
+        return render_frame(
+            explored=self.explored[world].cpu().numpy(),
+            positions=pos.cpu().numpy(),
+            energy=self._energy[world].cpu().numpy(),
+            adjacency=adj.cpu().numpy(),
+            energy_scale=self.config.energy_norm,
+            step=int(self._t[world, 0]),
+            max_steps=self.config.max_steps,
+            coverage=int(self._coverage[world, 0]),
+            repaired=int(self._repaired[world, 0]),
+            faults=int(self._faults[world, 0]),
+        )
+
+    def __repr__(self) -> str:
+        c = self.config
+        return (f"{type(self).__name__}(size={c.size}, uavs={c.uavs}, batch_size="
+                f"{tuple(c.batch_size)}, obs_dim={self.obs_dim}, device={self.device})")
+

@@ -1,0 +1,307 @@
+"""Property tests of the UAV environment against a plain-Python reference of SCENARIO.md.
+
+The reference (:class:`RefWorld`) is written for clarity, one world and one UAV at a time, straight
+from the rules; the vectorised environment must match it exactly (integers) or to float rounding
+(rewards, observations) on random small configurations and random action sequences.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from tensordict import TensorDict
+
+from ergn_rl.envs import UAVExplorationEnv
+
+MOVES = [(0, 1), (0, -1), (-1, 0), (1, 0), (0, 0)]
+SETTINGS = settings(max_examples=40, deadline=None, derandomize=True,
+                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+
+
+class RefWorld:
+    """One world, the rules of SCENARIO.md written out literally."""
+
+    def __init__(self, cfg: dict, positions, energies):
+        self.cfg = cfg
+        self.L = cfg["size"]
+        self.pos = [tuple(int(v) for v in p) for p in positions]
+        self.energy = [int(e) for e in energies]
+        self.explored = np.zeros((self.L, self.L), dtype=bool)
+        for p in self.pos:  # every UAV explores around itself at reset
+            for c in self.square(p, cfg["explore_radius"]):
+                self.explored[c] = True
+        self.coverage = int(self.explored.sum())
+        self.repaired = 0
+        self.faults = 0
+        self.t = 0
+        self.terminated = self.truncated = False
+
+    def on_map(self, x, y):
+        return 0 <= x < self.L and 0 <= y < self.L
+
+    def square(self, p, r):
+        return [(p[0] + dx, p[1] + dy) for dx in range(-r, r + 1) for dy in range(-r, r + 1)
+                if self.on_map(p[0] + dx, p[1] + dy)]
+
+    @staticmethod
+    def within(p, q, rng):
+        d2 = (p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2
+        return d2 <= float(rng) * float(rng)
+
+    def step(self, actions):
+        cfg, n = self.cfg, len(self.pos)
+        healthy0 = [e > 0 for e in self.energy]
+        hits = [0] * n
+        for i in range(n):  # 1. move
+            if not healthy0[i]:
+                continue
+            dx, dy = MOVES[int(actions[i])]
+            x, y = self.pos[i][0] + dx, self.pos[i][1] + dy
+            if self.on_map(x, y):
+                self.pos[i] = (x, y)
+            else:
+                hits[i] = 1
+        for i in range(n):  # 2. spend
+            if healthy0[i]:
+                self.energy[i] = max(0, self.energy[i] - cfg["energy_cost"])
+                if self.energy[i] == 0:
+                    self.faults += 1
+        healthy1 = [e > 0 for e in self.energy]
+        explorers: dict = {}  # 3. explore
+        for i in range(n):
+            if healthy0[i]:
+                for c in self.square(self.pos[i], cfg["explore_radius"]):
+                    if not self.explored[c]:
+                        explorers.setdefault(c, []).append(i)
+        share = [0.0] * n
+        for c, who in explorers.items():
+            self.explored[c] = True
+            for i in who:
+                share[i] += 1.0 / len(who)
+        self.coverage += len(explorers)
+        rescued = [False] * n  # 4. rescue
+        if cfg["rescue_energy"] > 0:
+            for i in range(n):
+                if not healthy1[i] and any(
+                    healthy1[j] and j != i and self.within(self.pos[i], self.pos[j],
+                                                           cfg["rescue_range"])
+                    for j in range(n)
+                ):
+                    rescued[i] = True
+            for i in range(n):
+                if rescued[i]:
+                    self.energy[i] = cfg["rescue_energy"]
+                    self.repaired += 1
+        glob = (self.coverage - self.L * self.L) / cfg["global_scale"]  # 5. reward
+        reward = [cfg["new_cell_reward"] * share[i] - cfg["barrier_penalty"] * hits[i] + glob
+                  for i in range(n)]
+        self.t += 1  # 6. end
+        self.truncated = self.t >= cfg["max_steps"]
+        self.terminated = self.coverage == self.L * self.L
+        return reward
+
+    # 7. observe
+    def adjacency(self):
+        n = len(self.pos)
+        return np.array([[i != j and self.within(self.pos[i], self.pos[j], self.cfg["comm_range"])
+                          for j in range(n)] for i in range(n)])
+
+    def observation(self):
+        cfg, L, n = self.cfg, self.L, len(self.pos)
+        bits = max(1, math.ceil(math.log2(L))) if L > 1 else 1
+        emax = max(cfg["energy_init"][1], cfg["rescue_energy"])
+        adj = self.adjacency()
+        v, r = cfg["view_radius"], cfg["sense_radius"]
+        rows = []
+        for i in range(n):
+            x, y = self.pos[i]
+            o = [self.energy[i] / emax, float(self.energy[i] > 0)]
+            o += [float((x >> k) & 1) for k in range(bits - 1, -1, -1)]
+            o += [float((y >> k) & 1) for k in range(bits - 1, -1, -1)]
+            for dx in range(-v, v + 1):
+                for dy in range(-v, v + 1):
+                    c = (x + dx, y + dy)
+                    o.append(float(self.explored[c]) if self.on_map(*c) else -1.0)
+            nb = [0.0] * 18
+            for j in range(n):
+                if adj[i, j]:
+                    sx = int(np.sign(self.pos[j][0] - x)) + 1
+                    sy = int(np.sign(self.pos[j][1] - y)) + 1
+                    nb[(0 if self.energy[j] > 0 else 9) + sx * 3 + sy] += 1.0 / n
+            o += nb
+            rects = [(x - r, x + r, y + 1, y + r), (x - r, x + r, y - r, y - 1),
+                     (x - r, x - 1, y - r, y + r), (x + 1, x + r, y - r, y + r)]
+            for x0, x1, y0, y1 in rects:
+                cells = [(a, b) for a in range(max(0, x0), min(L - 1, x1) + 1)
+                         for b in range(max(0, y0), min(L - 1, y1) + 1)]
+                o.append(sum(not self.explored[c] for c in cells) / len(cells) if cells else 0.0)
+            rows.append(o)
+        return np.array(rows)
+
+
+def check_world(env_td, ref: RefWorld, reward=None, world=None, tol=1e-5):
+    """Compare one world of an environment output tensordict with the reference."""
+    td = env_td if world is None else env_td[world]
+    ag = td["agents"]
+    assert ag["position"].tolist() == [list(p) for p in ref.pos]
+    assert ag["energy"].tolist() == ref.energy
+    assert ag["status"].tolist() == [e > 0 for e in ref.energy]
+    assert (td["explored"].numpy() == ref.explored).all()
+    assert td["coverage"].item() == ref.coverage == int(ref.explored.sum())
+    assert td["repaired"].item() == ref.repaired
+    assert td["faults"].item() == ref.faults
+    assert (ag["adjacency"].numpy() == ref.adjacency()).all()
+    np.testing.assert_allclose(ag["observation"].numpy(), ref.observation(), atol=1e-6)
+    if reward is not None:
+        np.testing.assert_allclose(ag["reward"].squeeze(-1).numpy(), reward, rtol=1e-5, atol=tol)
+        assert td["terminated"].item() == ref.terminated
+        assert td["truncated"].item() == ref.truncated
+        assert td["done"].item() == (ref.terminated or ref.truncated)
+
+
+RANGES = [0.0, 0.5, 1.0, 1.4142135, 1.4142136, 1.5, 2.0, 2.2360679, 2.24, 3.0, 4.0, 100.0]
+
+
+@st.composite
+def configs(draw):
+    size = draw(st.integers(1, 7))
+    uavs = draw(st.integers(1, min(6, size * size)))
+    low = draw(st.integers(1, 4))
+    high = draw(st.integers(low, low + 4))
+    return dict(
+        size=size, uavs=uavs, max_steps=draw(st.integers(1, 12)),
+        comm_range=draw(st.sampled_from(RANGES)), explore_radius=draw(st.integers(0, 2)),
+        energy_init=(low, high), energy_cost=draw(st.integers(0, 2)),
+        rescue_range=draw(st.sampled_from(RANGES)), rescue_energy=draw(st.integers(0, 5)),
+        new_cell_reward=draw(st.sampled_from([10.0, 1.0, 0.0, 3.5])),
+        barrier_penalty=draw(st.sampled_from([10.0, 0.0, 2.5])),
+        global_scale=draw(st.sampled_from([100.0, 7.0, 1.0])),
+        view_radius=draw(st.integers(0, 2)), sense_radius=draw(st.integers(0, 3)),
+    )
+
+
+def given_state(cfg, batch, draw):
+    size, n = cfg["size"], cfg["uavs"]
+    pos = draw(st.lists(st.tuples(st.integers(0, size - 1), st.integers(0, size - 1)),
+                        min_size=batch * n, max_size=batch * n))
+    energy = draw(st.lists(st.integers(0, 6), min_size=batch * n, max_size=batch * n))
+    return (torch.tensor(pos, dtype=torch.int64).view(batch, n, 2),
+            torch.tensor(energy, dtype=torch.int64).view(batch, n))
+
+
+@SETTINGS
+@given(cfg=configs(), data=st.data())
+def test_matches_reference(cfg, data):
+    """Random configs, random (possibly given) start states, random actions: the env equals the
+    reference in every emitted value, world by world, in a batch of 2."""
+    batch = 2
+    env = UAVExplorationEnv(**cfg, batch_size=[batch], seed=data.draw(st.integers(0, 2**16)))
+    if data.draw(st.booleans()):
+        pos, energy = given_state(cfg, batch, data.draw)
+        td = env.reset(TensorDict({"agents": {"position": pos, "energy": energy}},
+                                  batch_size=[batch]), set_state=True)
+    else:
+        td = env.reset()
+    refs = [RefWorld(cfg, td["agents", "position"][w].tolist(),
+                     td["agents", "energy"][w].tolist()) for w in range(batch)]
+    for w in range(batch):
+        check_world(td, refs[w], world=w)
+    steps = data.draw(st.integers(1, 14))
+    for _ in range(steps):
+        actions = torch.tensor(data.draw(st.lists(st.integers(0, 4), min_size=batch * cfg["uavs"],
+                                                  max_size=batch * cfg["uavs"])))
+        td["agents", "action"] = actions.view(batch, cfg["uavs"])
+        stepped = env.step(td)
+        for w in range(batch):
+            r = refs[w].step(actions.view(batch, -1)[w].tolist())
+            check_world(stepped["next"], refs[w], reward=r, world=w)
+        td = env.step_mdp(stepped)
+
+
+@SETTINGS
+@given(cfg=configs(), data=st.data())
+def test_invariants(cfg, data):
+    """Energy >= 0, status == energy > 0, coverage == explored count, monotone, <= L*L; faulty
+    UAVs never move; positions on the map; adjacency symmetric without self loops."""
+    batch = data.draw(st.integers(1, 3))
+    env = UAVExplorationEnv(**cfg, batch_size=[batch], seed=data.draw(st.integers(0, 2**16)))
+    td = env.reset()
+    size = cfg["size"]
+    prev_cov = td["coverage"].clone()
+    for _ in range(data.draw(st.integers(1, 12))):
+        td = env.rand_step(td)
+        nxt = td["next"]
+        ag, ag0 = nxt["agents"], td["agents"]
+        assert (ag["energy"] >= 0).all()
+        assert (ag["status"] == (ag["energy"] > 0)).all()
+        cov = nxt["coverage"]
+        assert (cov.squeeze(-1) == nxt["explored"].flatten(1).sum(1)).all()
+        assert (cov >= prev_cov).all() and (cov <= size * size).all()
+        faulty0 = ~ag0["status"]
+        assert (ag["position"][faulty0] == ag0["position"][faulty0]).all()
+        assert ((ag["position"] >= 0) & (ag["position"] < size)).all()
+        adj = ag["adjacency"]
+        assert (adj == adj.transpose(-1, -2)).all()
+        assert not adj.diagonal(dim1=-2, dim2=-1).any()
+        prev_cov = cov.clone()
+        td = env.step_mdp(td)
+
+
+@SETTINGS
+@given(cfg=configs(), data=st.data())
+def test_world_alone_equals_world_in_batch(cfg, data):
+    """A world stepped alone (batch_size=[]) equals the same world inside a batch of 3."""
+    batch, n = 3, cfg["uavs"]
+    pos, energy = given_state(cfg, batch, data.draw)
+    big = UAVExplorationEnv(**cfg, batch_size=[batch], seed=1)
+    tdb = big.reset(TensorDict({"agents": {"position": pos, "energy": energy}}, batch_size=[batch]),
+                    set_state=True)
+    w = data.draw(st.integers(0, batch - 1))
+    one = UAVExplorationEnv(**cfg, batch_size=[], seed=2)
+    td1 = one.reset(TensorDict({"agents": {"position": pos[w], "energy": energy[w]}}, []),
+                    set_state=True)
+    for _ in range(data.draw(st.integers(1, 10))):
+        actions = torch.tensor(data.draw(st.lists(st.integers(0, 4), min_size=batch * n,
+                                                  max_size=batch * n))).view(batch, n)
+        tdb["agents", "action"] = actions
+        td1["agents", "action"] = actions[w]
+        sb, s1 = big.step(tdb), one.step(td1)
+        assert (sb["next"][w] == s1["next"]).all()
+        tdb, td1 = big.step_mdp(sb), one.step_mdp(s1)
+
+
+@pytest.mark.parametrize("rescue_range", [0.0, 1.0, 1.5, 2.0, 3.0])
+def test_stencil_and_pairwise_rescue_agree(rescue_range):
+    """The two rescue implementations (cell stamping, all pairs) give the same episodes."""
+    kw = dict(size=6, uavs=12, energy_init=(1, 4), rescue_range=rescue_range, rescue_energy=3,
+              batch_size=[8])
+    a, b = UAVExplorationEnv(**kw, seed=5), UAVExplorationEnv(**kw, seed=5)
+    assert a._use_stencil
+    b._use_stencil = False
+    ta, tb = a.reset(), b.reset()
+    gen = torch.Generator().manual_seed(0)
+    repaired = 0
+    for _ in range(30):
+        act = torch.randint(0, 5, (8, 12), generator=gen)
+        ta["agents", "action"] = act
+        tb["agents", "action"] = act
+        ta, tb = a.step_mdp(a.step(ta)), b.step_mdp(b.step(tb))
+        assert (ta == tb).all()
+        repaired = int(ta["repaired"].sum())
+    assert rescue_range == 0.0 or repaired > 0
+
+
+def test_summed_area_table_stays_exact():
+    """The incrementally updated summed-area table equals one rebuilt from the explored map."""
+    from ergn_rl.envs.observation import sat_from_explored
+
+    env = UAVExplorationEnv(size=9, uavs=5, explore_radius=1, batch_size=[4], seed=3)
+    td = env.reset()
+    for _ in range(40):
+        td = env.step_mdp(env.rand_step(td))
+        assert torch.equal(env._sat, sat_from_explored(env.explored))

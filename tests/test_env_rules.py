@@ -1,0 +1,291 @@
+"""Hand-worked cases of the scenario rules (SCENARIO.md, "One step, in this order").
+
+Each test sets a world up through reset with given positions and energies, steps it with chosen
+actions and checks the numbers worked out by hand. Actions: 0 forward (y+1), 1 backward (y-1),
+2 left (x-1), 3 right (x+1), 4 hover.
+"""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from ergn_rl.envs import UAVExplorationEnv
+
+FWD, BACK, LEFT, RIGHT, HOVER = range(5)
+
+
+def make(positions, energies, batch=(), **kw):
+    """A small world (5 x 5 unless told) reset to the given positions and energies."""
+    kw.setdefault("size", 5)
+    env = UAVExplorationEnv(uavs=len(positions) if not batch else len(positions[0]),
+                            batch_size=batch, seed=0, **kw)
+    td = env.reset(TensorDict({"agents": {"position": torch.tensor(positions),
+                                          "energy": torch.tensor(energies)}}, batch_size=batch),
+                   set_state=True)
+    return env, td
+
+
+def step(env, td, actions):
+    """Step once; returns (the "next" tensordict, the tensordict for the following step)."""
+    td["agents", "action"] = torch.tensor(actions)
+    stepped = env.step(td)
+    return stepped["next"], env.step_mdp(stepped)
+
+
+def glob(coverage, size=5, scale=100.0):
+    return (coverage - size * size) / scale
+
+
+def rewards(nxt):
+    return nxt["agents", "reward"].squeeze(-1).tolist()
+
+
+def test_reset_from_given_state():
+    env, td = make([[0, 0], [0, 0], [4, 3]], [5, 0, 99])
+    ag = td["agents"]
+    assert ag["position"].tolist() == [[0, 0], [0, 0], [4, 3]]  # cells may be shared
+    assert ag["energy"].tolist() == [5, 0, 99]  # energies outside energy_init are kept
+    assert ag["status"].tolist() == [True, False, True]  # energy 0: faulty from the start
+    assert td["faults"].item() == 0 and td["repaired"].item() == 0  # ... which is no fault event
+    assert td["coverage"].item() == 2
+    assert td["explored"][0, 0] and td["explored"][4, 3] and td["explored"].sum() == 2
+    assert not td["done"].any() and not td["terminated"].any() and not td["truncated"].any()
+    assert ag["adjacency"].tolist() == [[False, True, False], [True, False, False],
+                                        [False, False, False]]
+
+
+def test_barrier_hit():
+    env, td = make([[0, 0]], [10])
+    nxt, td = step(env, td, [BACK])  # y-1 leaves the map
+    assert nxt["agents", "position"].tolist() == [[0, 0]]
+    assert nxt["agents", "energy"].tolist() == [9]  # the attempt still costs energy
+    assert rewards(nxt) == pytest.approx([-10 + glob(1)])
+    nxt, td = step(env, td, [LEFT])
+    assert rewards(nxt) == pytest.approx([-10 + glob(1)])
+    nxt, td = step(env, td, [FWD])  # a legal move onto a new cell
+    assert nxt["agents", "position"].tolist() == [[0, 1]]
+    assert rewards(nxt) == pytest.approx([10 + glob(2)])
+    nxt, td = step(env, td, [HOVER])  # hovering costs energy too, no reward but the global term
+    assert nxt["agents", "energy"].tolist() == [6]
+    assert rewards(nxt) == pytest.approx([glob(2)])
+
+
+def test_fault_and_rescue_in_the_same_step():
+    env, td = make([[2, 2], [2, 4]], [1, 10], rescue_energy=20)
+    nxt, td = step(env, td, [HOVER, BACK])
+    # UAV 0 runs dry (fault); UAV 1 arrives next to it (distance 1) and rescues it (repair)
+    assert nxt["agents", "position"].tolist() == [[2, 2], [2, 3]]
+    assert nxt["agents", "energy"].tolist() == [20, 9]
+    assert nxt["agents", "status"].tolist() == [True, True]
+    assert nxt["faults"].item() == 1 and nxt["repaired"].item() == 1
+    assert rewards(nxt) == pytest.approx([glob(3), 10 + glob(3)])
+
+
+def test_rescued_uav_moves_from_the_next_step_on():
+    env, td = make([[2, 2], [2, 3]], [0, 10])
+    nxt, td = step(env, td, [RIGHT, HOVER])  # faulty at the start: the action is ignored
+    assert nxt["agents", "position"].tolist() == [[2, 2], [2, 3]]
+    assert nxt["agents", "status"].tolist() == [True, True]
+    assert rewards(nxt)[0] == pytest.approx(glob(2))  # no hit, no share: global term only
+    nxt, td = step(env, td, [RIGHT, HOVER])
+    assert nxt["agents", "position"].tolist() == [[3, 2], [2, 3]]
+    assert nxt["agents", "energy"].tolist() == [19, 8]
+
+
+def test_two_uavs_split_a_new_cell():
+    env, td = make([[1, 2], [3, 2]], [10, 10])
+    nxt, td = step(env, td, [RIGHT, LEFT])  # both enter (2, 2), which is new
+    assert nxt["agents", "position"].tolist() == [[2, 2], [2, 2]]
+    assert nxt["coverage"].item() == 3
+    assert rewards(nxt) == pytest.approx([5 + glob(3), 5 + glob(3)])
+
+
+def test_three_uavs_split_a_new_cell_and_a_faulty_one_gets_nothing():
+    env, td = make([[1, 2], [3, 2], [2, 1], [2, 2]], [10, 10, 10, 0])
+    nxt, _ = step(env, td, [RIGHT, LEFT, FWD, FWD])
+    # (2, 2) was explored at reset by the faulty UAV 3 standing on it: nothing new
+    assert rewards(nxt) == pytest.approx([glob(4)] * 4)
+    env, td = make([[1, 2], [3, 2], [2, 1], [0, 0]], [10, 10, 10, 0])
+    nxt, _ = step(env, td, [RIGHT, LEFT, FWD, FWD])
+    assert rewards(nxt) == pytest.approx([10 / 3 + glob(5)] * 3 + [glob(5)])
+
+
+def test_faulty_uavs_side_by_side_do_not_rescue_each_other():
+    env, td = make([[1, 1], [1, 2], [4, 4]], [0, 0, 10])
+    for _ in range(3):
+        nxt, td = step(env, td, [FWD, FWD, HOVER])
+        assert nxt["agents", "status"].tolist() == [False, False, True]
+        assert nxt["agents", "position"].tolist() == [[1, 1], [1, 2], [4, 4]]
+        assert nxt["repaired"].item() == 0 and nxt["faults"].item() == 0
+        assert rewards(nxt) == pytest.approx([glob(3)] * 3)
+
+
+def test_a_uav_running_dry_does_not_rescue():
+    env, td = make([[1, 1], [1, 2]], [1, 0])
+    nxt, _ = step(env, td, [HOVER, HOVER])  # UAV 0 faults this step: it is no rescuer
+    assert nxt["agents", "status"].tolist() == [False, False]
+    assert nxt["faults"].item() == 1 and nxt["repaired"].item() == 0
+
+
+def test_no_rescue_chains():
+    # UAV 2 arrives next to UAV 1 (rescued), which is next to UAV 0: no chain this step
+    env, td = make([[0, 0], [0, 1], [0, 3]], [0, 0, 10])
+    nxt, td = step(env, td, [HOVER, HOVER, BACK])
+    assert nxt["agents", "status"].tolist() == [False, True, True]
+    assert nxt["repaired"].item() == 1
+    nxt, td = step(env, td, [HOVER, HOVER, HOVER])  # now UAV 1 is a rescuer
+    assert nxt["agents", "status"].tolist() == [True, True, True]
+    assert nxt["agents", "energy"].tolist() == [20, 19, 8]
+    assert nxt["repaired"].item() == 2
+
+
+@pytest.mark.parametrize("dxy, rescued", [((0, 0), True), ((1, 0), True), ((0, -1), True),
+                                          ((1, 1), False), ((2, 0), False)])
+def test_rescue_range_one_is_the_cell_and_its_four_sides(dxy, rescued):
+    env, td = make([[2, 2], [2 + dxy[0], 2 + dxy[1]]], [0, 10], rescue_range=1.0)
+    nxt, _ = step(env, td, [HOVER, HOVER])
+    assert nxt["agents", "status"].tolist() == [rescued, True]
+
+
+@pytest.mark.parametrize("comm_range, diagonal", [(1.0, False), (1.4142135, False),
+                                                  (1.4142136, True), (2.0, True)])
+def test_adjacency_boundaries_are_exact(comm_range, diagonal):
+    env, td = make([[1, 1], [2, 2], [1, 2], [4, 4]], [5] * 4, comm_range=comm_range)
+    adj = td["agents", "adjacency"]
+    assert adj[0, 1].item() == diagonal and adj[1, 0].item() == diagonal
+    assert adj[0, 2] and adj[2, 1]  # distance 1
+    assert not adj[0, 3] and not adj.diagonal().any()
+
+
+def test_truncation_at_max_steps():
+    env, td = make([[0, 0]], [50], max_steps=3)
+    for k in range(1, 4):
+        nxt, td = step(env, td, [HOVER])
+        assert nxt["truncated"].item() == (k == 3)
+        assert nxt["done"].item() == (k == 3)
+        assert not nxt["terminated"].item()
+
+
+def test_termination_on_full_coverage():
+    env, td = make([[0, 0]], [50], size=2, max_steps=3)
+    for k, a in enumerate([FWD, RIGHT, BACK], start=1):
+        nxt, td = step(env, td, [a])
+        assert nxt["coverage"].item() == k + 1
+    assert nxt["terminated"].item() and nxt["truncated"].item() and nxt["done"].item()
+    assert rewards(nxt) == pytest.approx([10.0])  # the global term is 0 at full coverage
+
+
+def test_no_ending_when_every_uav_is_faulty():
+    env, td = make([[0, 0], [4, 4]], [1, 1], max_steps=5)
+    nxt, td = step(env, td, [HOVER, HOVER])
+    assert nxt["agents", "status"].tolist() == [False, False]
+    assert not nxt["done"].item()
+    for _ in range(3):
+        nxt, td = step(env, td, [FWD, FWD])
+        assert rewards(nxt) == pytest.approx([glob(2)] * 2) and not nxt["done"].item()
+
+
+def test_explore_radius():
+    env, td = make([[0, 0]], [10], explore_radius=1)
+    assert td["coverage"].item() == 4  # the 3 x 3 square, clipped to the map
+    nxt, _ = step(env, td, [RIGHT])  # at (1, 0): (2, 0) and (2, 1) are new
+    assert nxt["coverage"].item() == 6
+    assert rewards(nxt) == pytest.approx([20 + glob(6)])
+
+
+def test_energy_cost_zero_never_faults_and_rescue_energy_zero_never_repairs():
+    env, td = make([[0, 0], [0, 1]], [1, 0], energy_cost=0, rescue_energy=0)
+    for _ in range(3):
+        nxt, td = step(env, td, [HOVER, HOVER])
+        assert nxt["agents", "energy"].tolist() == [1, 0]
+        assert nxt["faults"].item() == 0 and nxt["repaired"].item() == 0
+
+
+def test_partial_reset():
+    env = UAVExplorationEnv(size=6, uavs=3, batch_size=[3], seed=7, max_steps=50)
+    td = env.reset()
+    for _ in range(4):
+        td = env.step_mdp(env.rand_step(td))
+    before = td.clone()
+    # TorchRL's convention: pass the current tensordict with the "_reset" mask; set_state=False
+    # (what collectors do) so that the current positions are not taken as a state to start from
+    td["_reset"] = torch.tensor([[True], [False], [True]])
+    out = env.reset(td, set_state=False)
+    for w in (0, 2):
+        assert out["coverage"][w].item() == out["explored"][w].sum().item()
+        assert out["repaired"][w].item() == 0 and out["faults"][w].item() == 0
+        assert out["agents", "status"][w].all()
+        assert not torch.equal(out["agents", "observation"][w], before["agents", "observation"][w])
+    for key in [("agents", "position"), ("agents", "energy"), ("agents", "observation"),
+                ("agents", "adjacency"), "explored", "coverage", "repaired", "faults"]:
+        assert torch.equal(out[key][1], before[key][1]), key
+    # the kept world's step counter runs on: 4 steps done, truncation after 46 more
+    td = out
+    for k in range(46):
+        td = env.rand_step(td)
+        assert td["next", "truncated"][1].item() == (k == 45)
+        assert not td["next", "truncated"][0].item()
+        td = env.step_mdp(td)
+
+
+def test_partial_reset_to_given_state_and_maybe_reset():
+    env = UAVExplorationEnv(size=6, uavs=2, batch_size=[2], seed=3, max_steps=2)
+    td = env.reset()
+    td = env.step_mdp(env.rand_step(td))
+    kept = td["agents", "position"][0].clone()
+    td["_reset"] = torch.tensor([[False], [True]])
+    td["agents", "position"] = torch.tensor([[kept.tolist(), [[0, 0], [1, 0]]]])[0]
+    td["agents", "energy"] = torch.tensor([[1, 1], [7, 0]])
+    out = env.reset(td.clone(), set_state=True)  # only world 1 starts from the given state
+    assert out["agents", "position"][1].tolist() == [[0, 0], [1, 0]]
+    assert out["agents", "energy"][1].tolist() == [7, 0]
+    assert out["coverage"][1].item() == 2
+    assert torch.equal(out["agents", "position"][0], kept)
+    assert torch.equal(env.positions[0], kept)  # the world that was not reset did not move
+    # collectors: step_and_maybe_reset resets the finished worlds by themselves
+    env = UAVExplorationEnv(size=6, uavs=2, batch_size=[2], seed=3, max_steps=2)
+    td = env.reset()
+    for k in range(5):
+        stepped, td = env.step_and_maybe_reset(env.rand_action(td))
+        assert stepped["next", "truncated"].all().item() == (k % 2 == 1)
+        assert not td["done"].any()
+
+
+def test_reset_ignores_given_state_with_set_state_false():
+    env = UAVExplorationEnv(size=5, uavs=2, seed=0)
+    given = TensorDict({"agents": {"position": torch.tensor([[0, 0], [0, 0]])}}, [])
+    out = env.reset(given.clone(), set_state=False)
+    assert out["agents", "position"].tolist() != [[0, 0], [0, 0]]  # sampled: distinct cells
+    out = env.reset(given.clone(), set_state=True)
+    assert out["agents", "position"].tolist() == [[0, 0], [0, 0]]
+    with pytest.warns(FutureWarning):  # TorchRL 0.14: honoured without set_state, with a warning
+        out = env.reset(given.clone())
+    assert out["agents", "position"].tolist() == [[0, 0], [0, 0]]
+
+
+def test_observation_by_hand():
+    env, td = make([[5, 29], [5, 27], [6, 28], [9, 29]], [40, 0, 10, 20], size=30)
+    assert env.obs_dim == 43 == UAVExplorationEnv.observation_dim(size=30, view_radius=1)
+    o = td["agents", "observation"][0].tolist()
+    assert o[0] == pytest.approx(1.0) and o[1] == 1.0  # energy 40 / max(40, 20), healthy
+    assert o[2:7] == [0, 0, 1, 0, 1]  # x = 5
+    assert o[7:12] == [1, 1, 1, 0, 1]  # y = 29
+    # patch (dx, dy) for dx, dy in -1..1: y = 30 is off the map
+    assert o[12:21] == [0, 0, -1, 0, 1, -1, 1, 0, -1]  # (6, 28) holds UAV 2: explored
+    healthy, faulty = o[21:30], o[30:39]
+    # UAV 2 at (+1, -1) -> bucket (1+1)*3 + (-1+1) = 6; UAV 3 at (+4, 0), distance exactly 4 -> 7
+    assert healthy == pytest.approx([0] * 6 + [0.25, 0.25, 0])
+    assert faulty == pytest.approx([0, 0, 0, 0.25, 0, 0, 0, 0, 0])  # UAV 1 at (0, -2)
+    # frontier: north is off the map; south x 0..10, y 24..28 = 55 cells, of which (5, 27) and
+    # (6, 28) are explored
+    assert o[39] == 0.0
+    assert o[40] == pytest.approx(53 / 55)
+    assert o[41] == pytest.approx(1.0)  # west: x 0..4, y 24..29: nothing explored
+    # east: x 6..10, y 24..29 = 30 cells; (6, 28) and (9, 29) explored
+    assert o[42] == pytest.approx(28 / 30)
+    assert env.observation_layout == [("energy", 0, 1), ("status", 1, 2), ("x_bits", 2, 7),
+                                      ("y_bits", 7, 12), ("patch", 12, 21),
+                                      ("healthy_neighbours", 21, 30),
+                                      ("faulty_neighbours", 30, 39), ("frontier", 39, 43)]
