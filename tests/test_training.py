@@ -166,3 +166,36 @@ def test_resolved_config_is_saved_with_the_run(tiny, tmp_path):
     train(compose([*tiny, "algo=dqn", "eval.episodes=0", "logger=none"]), tmp_path)
     saved = OmegaConf.load(tmp_path / "config.yaml")
     assert saved.algo.name == "dqn" and saved.env.size == 8
+
+
+def test_team_reward_and_rescue_bonus_by_hand():
+    td = TensorDict({"repaired": torch.tensor([[1], [2]]),
+                     "next": {"done": torch.zeros(2, 1, dtype=torch.bool),
+                              "terminated": torch.zeros(2, 1, dtype=torch.bool),
+                              "repaired": torch.tensor([[3], [2]]),
+                              "agents": TensorDict({"reward": torch.tensor(
+                                  [[[4.0], [0.0]], [[2.0], [2.0]]])}, [2, 2])}}, [2])
+    out = AgentDone(0.1, team=0.5, rescue_bonus=10.0)(td)["next", "agents", "train_reward"]
+    # world 0: mixed (3, 1) + 2 repairs x 10; world 1: mixed (2, 2), no repair
+    torch.testing.assert_close(out, torch.tensor([[[2.3], [2.1]], [[0.2], [0.2]]]))
+
+
+def test_guided_exploration_takes_the_guides_actions_when_eps_is_one():
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from ergn_rl.policies.scripted import FrontierExplorer
+    from ergn_rl.training.exploration import GuidedEGreedy
+
+    explored = torch.ones(1, 8, 8, dtype=torch.bool)
+    explored[0, 7, 7] = False
+    td = TensorDict({"agents": TensorDict({
+        "position": torch.tensor([[[0, 0], [3, 0], [7, 0]]]),
+        "status": torch.tensor([[False, True, True]]),
+        "action": torch.tensor([[1, 1, 1]])}, [1, 3]), "explored": explored}, [1])
+    guided = GuidedEGreedy(FrontierExplorer(), eps_init=1.0, uniform=0.0)
+    assert guided(td.clone())["agents", "action"].tolist() == [[4, 2, 0]]
+    guided.eps.fill_(0.0)
+    assert guided(td.clone())["agents", "action"].tolist() == [[1, 1, 1]]
+    guided.eps.fill_(1.0)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        assert guided(td.clone())["agents", "action"].tolist() == [[1, 1, 1]]

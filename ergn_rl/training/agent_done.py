@@ -2,12 +2,21 @@
 
 TorchRL's ``DQNLoss`` needs done/terminated flags with the reward's shape ``[..., N, 1]``
 under ``("next", "agents", ...)``; the environment emits them once per world (``[..., 1]``).
+The TD target also reads a *training reward*, derived here from the environment's reward
+(which is logged unchanged):
 
-| reads                         | writes                                      |
-|-------------------------------|---------------------------------------------|
-| ``("next", "done")`` [*B, 1]    | ``("next", "agents", "done")`` [*B, N, 1]     |
-| ``("next", "terminated")``      | ``("next", "agents", "terminated")``          |
-| ``("next", "agents", "reward")`` | ``("next", "agents", "train_reward")`` (x scale) |
+    train_reward_i = scale * ((1 - team) * r_i + team * mean_j r_j + rescue_bonus * new_repairs)
+
+``team`` mixes each UAV's reward with the swarm's mean (so a rescuer shares the rescued UAV's
+later discoveries) and ``rescue_bonus`` pays every UAV of a world for each repair event in it.
+With ``team=0, rescue_bonus=0`` the target is the paper's per-UAV reward (times ``scale``).
+
+| reads                                  | writes                                        |
+|----------------------------------------|-----------------------------------------------|
+| ``("next", "done" / "terminated")``      | ``("next", "agents", "done" / "terminated")``   |
+| [*B, 1]                                | [*B, N, 1]                                    |
+| ``("next", "agents", "reward")``         | ``("next", "agents", "train_reward")``          |
+| ``"repaired"``, ``("next", "repaired")`` |                                               |
 """
 
 from __future__ import annotations
@@ -16,11 +25,12 @@ from tensordict import TensorDictBase
 
 
 class AgentDone:
-    """Expand world-level done flags to every agent and scale the reward used for TD targets.
+    """Expand world-level done flags to every agent and build the TD-target reward.
 
     Args:
-        reward_scale: factor applied to ``("next", "agents", "reward")``; the result goes to
-            ``("next", "agents", "train_reward")`` so logged returns keep the env's units.
+        reward_scale: overall factor of the training reward.
+        team: weight in ``[0, 1]`` of the swarm-mean reward in each UAV's training reward.
+        rescue_bonus: reward (environment units) given to every UAV per repair event.
 
     Example:
         >>> from tensordict import TensorDict
@@ -34,8 +44,11 @@ class AgentDone:
 
     flags = ("done", "terminated")
 
-    def __init__(self, reward_scale: float = 1.0) -> None:
+    def __init__(self, reward_scale: float = 1.0, team: float = 0.0,
+                 rescue_bonus: float = 0.0) -> None:
         self.reward_scale = float(reward_scale)
+        self.team = float(team)
+        self.rescue_bonus = float(rescue_bonus)
 
     def __call__(self, td: TensorDictBase) -> TensorDictBase:
         nxt = td.get("next")
@@ -44,5 +57,11 @@ class AgentDone:
         for flag in self.flags:
             value = nxt.get(flag)  # [*B, 1]
             agents.set(flag, value.unsqueeze(-2).expand(*value.shape[:-1], n_agents, 1))
-        agents.set("train_reward", agents.get("reward") * self.reward_scale)
+        reward = agents.get("reward")
+        if self.team:
+            reward = (1 - self.team) * reward + self.team * reward.mean(-2, keepdim=True)
+        if self.rescue_bonus:
+            new_repairs = (nxt.get("repaired") - td.get("repaired")).clamp_min(0)  # [*B, 1]
+            reward = reward + self.rescue_bonus * new_repairs.unsqueeze(-2).to(reward.dtype)
+        agents.set("train_reward", reward * self.reward_scale)
         return td

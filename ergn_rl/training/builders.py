@@ -57,10 +57,18 @@ def make_value_net_from_cfg(algo: DictConfig, obs_dim: int, device) -> torch.nn.
 def make_exploration(actor, action_spec, train: DictConfig, device) -> tuple:
     """``actor`` followed by epsilon-greedy; returns ``(explore_policy, egreedy)``.
     Epsilon is set by the loop from the frame count (:func:`epsilon_at`)."""
-    egreedy = EGreedyModule(action_spec, eps_init=float(train.eps_init),
-                            eps_end=float(train.eps_end),
-                            annealing_num_steps=max(int(train.eps_frames), 1),
-                            action_key=ACTION_KEY, device=device)
+    if train.explore_policy == "frontier":
+        from ergn_rl.policies.scripted import FrontierExplorer
+        from ergn_rl.training.exploration import GuidedEGreedy
+
+        egreedy = GuidedEGreedy(FrontierExplorer(), float(train.eps_init),
+                                uniform=float(train.explore_uniform), action_key=ACTION_KEY,
+                                device=device)
+    else:
+        egreedy = EGreedyModule(action_spec, eps_init=float(train.eps_init),
+                                eps_end=float(train.eps_end),
+                                annealing_num_steps=max(int(train.eps_frames), 1),
+                                action_key=ACTION_KEY, device=device)
     return TensorDictSequential(actor, egreedy), egreedy
 
 
@@ -117,9 +125,14 @@ def transition_keys(value_net) -> list:
     return list(dict.fromkeys(inputs + nxt + extra))
 
 
+def make_postproc(train: DictConfig) -> AgentDone:
+    """Per-agent done flags and the TD-target reward (see :class:`AgentDone`)."""
+    return AgentDone(train.reward_scale, team=train.team_reward, rescue_bonus=train.rescue_bonus)
+
+
 def make_collector(cfg: DictConfig, env, explore_policy, frames: int, primers: tuple, device):
     """``Collector`` (one env in this process) or ``MultiSyncCollector`` (worker processes)."""
-    postproc = AgentDone(cfg.train.reward_scale)
+    postproc = make_postproc(cfg.train)
     common = dict(frames_per_batch=int(cfg.train.frames_per_batch), total_frames=frames,
                   postproc=postproc, auto_register_policy_transforms=False)
     if cfg.collector.kind == "sync":
@@ -133,5 +146,5 @@ def make_collector(cfg: DictConfig, env, explore_policy, frames: int, primers: t
 
 
 __all__ = ["make_env", "make_value_net_from_cfg", "make_exploration", "epsilon_at",
-           "make_loss", "make_replay_buffer", "transition_keys", "make_collector", "env_kwargs",
-           "value_net_primers", "make_qvalue_actor"]
+           "make_loss", "make_postproc", "make_replay_buffer", "transition_keys",
+           "make_collector", "env_kwargs", "value_net_primers", "make_qvalue_actor"]

@@ -80,6 +80,14 @@ def validate_train(train: DictConfig) -> None:
     _check(_is_num(train.tau) and 0 < train.tau <= 1, "train.tau", "a number in (0, 1]", train.tau)
     _check(_is_num(train.reward_scale) and train.reward_scale > 0, "train.reward_scale",
            "a number > 0", train.reward_scale)
+    _check(_is_num(train.team_reward) and 0 <= train.team_reward <= 1, "train.team_reward",
+           "a number in [0, 1]", train.team_reward)
+    _check(_is_num(train.rescue_bonus) and train.rescue_bonus >= 0, "train.rescue_bonus",
+           "a number >= 0", train.rescue_bonus)
+    _check(train.explore_policy in ("random", "frontier"), "train.explore_policy",
+           "random | frontier", train.explore_policy)
+    _check(_is_num(train.explore_uniform) and 0 <= train.explore_uniform <= 1,
+           "train.explore_uniform", "a number in [0, 1]", train.explore_uniform)
     for field in ("eps_init", "eps_end"):
         v = train.get(field)
         _check(_is_num(v) and 0.0 <= v <= 1.0, f"train.{field}", "a number in [0, 1]", v)
