@@ -276,24 +276,25 @@ def test_world_alone_equals_world_in_batch(cfg, data):
 
 
 @pytest.mark.parametrize("rescue_range", [0.0, 1.0, 1.5, 2.0, 3.0])
-def test_stencil_and_pairwise_rescue_agree(rescue_range):
-    """The two rescue implementations (cell stamping, all pairs) give the same episodes."""
-    kw = dict(size=6, uavs=12, energy_init=(1, 4), rescue_range=rescue_range, rescue_energy=3,
-              batch_size=[8])
-    a, b = UAVExplorationEnv(**kw, seed=5), UAVExplorationEnv(**kw, seed=5)
-    assert a._use_stencil
-    b._use_stencil = False
-    ta, tb = a.reset(), b.reset()
+def test_crowded_episodes_with_many_rescues_match_reference(rescue_range):
+    """Long episodes of a crowded world (many faults, rescues, shared cells) match the reference."""
+    cfg = dict(size=6, uavs=12, max_steps=40, comm_range=2.5, explore_radius=0,
+               energy_init=(1, 4), energy_cost=1, rescue_range=rescue_range, rescue_energy=3,
+               new_cell_reward=10.0, barrier_penalty=10.0, global_scale=100.0, view_radius=1,
+               sense_radius=2)
+    env = UAVExplorationEnv(**cfg, batch_size=[4], seed=5)
+    td = env.reset()
+    refs = [RefWorld(cfg, td["agents", "position"][w].tolist(), td["agents", "energy"][w].tolist())
+            for w in range(4)]
     gen = torch.Generator().manual_seed(0)
-    repaired = 0
-    for _ in range(30):
-        act = torch.randint(0, 5, (8, 12), generator=gen)
-        ta["agents", "action"] = act
-        tb["agents", "action"] = act
-        ta, tb = a.step_mdp(a.step(ta)), b.step_mdp(b.step(tb))
-        assert (ta == tb).all()
-        repaired = int(ta["repaired"].sum())
-    assert rescue_range == 0.0 or repaired > 0
+    for _ in range(40):
+        act = torch.randint(0, 5, (4, 12), generator=gen)
+        td["agents", "action"] = act
+        stepped = env.step(td)
+        for w in range(4):
+            check_world(stepped["next"], refs[w], reward=refs[w].step(act[w].tolist()), world=w)
+        td = env.step_mdp(stepped)
+    assert sum(r.repaired for r in refs) > 0  # range 0 still rescues on the same cell
 
 
 def test_summed_area_table_stays_exact():

@@ -39,7 +39,8 @@ from .config import EnvConfig, position_bits
 __all__ = ["ObservationTables", "ObservationBuilder", "sat_from_explored", "observation_layout"]
 
 N_BUCKETS = 18  # 9 directions x {healthy, faulty}
-NOT_NEIGHBOUR = 22  # pair code of non-neighbours (and of a UAV with itself)
+NOT_NEIGHBOUR = 18  # pair code of non-neighbours (and of a UAV with itself)
+RESCUER = 32  # pair-code bit: j is healthy (after spending) and within rescue_range of i
 
 
 def observation_layout(cfg: EnvConfig) -> list[tuple[str, int, int]]:
@@ -141,8 +142,10 @@ class ObservationTables:
         self.frontier_sign = sign.to(device)  # [12, 4]
         self.sat_stride = s * s
 
-        # pairwise relative positions: rel = (x_j - x_i + L-1) * (2L-1) + (y_j - y_i + L-1),
-        # plus rel_span when j is faulty
+        # pairwise codes, from a table indexed by the relative position of j seen from i,
+        #   rel = (x_j - x_i + L-1) * (2L-1) + (y_j - y_i + L-1)  (+ rel_span when j cannot rescue):
+        # the direction bucket (sign(dx)+1)*3 + (sign(dy)+1) within comm_range, NOT_NEIGHBOUR
+        # beyond it; plus RESCUER when j is within rescue_range and can rescue (first half only)
         span = 2 * size - 1
         self.rel_span = span * span
         self.rel_const = (size - 1) * span + (size - 1)
@@ -150,18 +153,18 @@ class ObservationTables:
         rx = torch.arange(span).repeat_interleave(span) - (size - 1)
         ry = torch.arange(span).repeat(span) - (size - 1)
         d2 = rx * rx + ry * ry
-        direction = (rx.sign() + 1) * 3 + (ry.sign() + 1)
-        inside = d2 <= cfg.comm_d2
-        healthy_code = torch.where(inside, direction, NOT_NEIGHBOUR)
-        faulty_code = torch.where(inside, direction + 9, NOT_NEIGHBOUR)
-        self.pair_code = torch.cat([healthy_code, faulty_code]).to(torch.uint8).to(device)
-        self.pair_d2 = d2.to(device)
+        direction = torch.where(d2 <= cfg.comm_d2, (rx.sign() + 1) * 3 + (ry.sign() + 1),
+                                NOT_NEIGHBOUR)
+        near = d2 <= cfg.rescue_d2
+        self.pair_code = torch.cat([direction + RESCUER * near, direction]).to(torch.uint8)
+        self.pair_code = self.pair_code.to(device)
+        self.frontier = cfg.sense_radius > 0  # else the frontier features are 0
 
 
 class ObservationBuilder:
-    """Builds the observations of ``n_worlds`` worlds with preallocated scratch buffers.
+    """Pair codes and observations of ``n_worlds`` worlds, with preallocated scratch buffers.
 
-    Only the returned observation is a fresh tensor; everything else is reused between calls.
+    Only the returned tensors are fresh; everything else is reused between calls.
     """
 
     def __init__(self, tables: ObservationTables, n_worlds: int, device: torch.device):
@@ -169,59 +172,66 @@ class ObservationBuilder:
         self.W, self.N = n_worlds, t.n_uavs
         m, n = self.W * self.N, self.N
         lay = t.layout
-        self.width1 = lay["y_bits"][1]  # energy, status, x bits, y bits
         self.p = lay["patch"][1] - lay["patch"][0]
-        f32, i64 = torch.float32, torch.int64
+        self.c0 = lay["healthy_neighbours"][0]
+        self.f0 = lay["frontier"][0]
+        assert self.f0 == self.c0 + N_BUCKETS  # the dump column of the counts is frontier's first
+        i64 = torch.int64
+        self.rel = torch.empty(self.W, n, n, dtype=torch.int32, device=device)
+        self.code8 = torch.empty(m * n, dtype=torch.uint8, device=device)
+        self.code = torch.empty(m, n, dtype=i64, device=device)
+        self.ones = torch.full((m, n), 1.0 / n, dtype=torch.float32, device=device)
+        self.sat_w = t.sat_stride
 
-        def buf(*shape, dtype=f32):
-            return torch.empty(shape, dtype=dtype, device=device)
-
-        self.piece1 = buf(m, self.width1)
-        self.pidx = buf(m, self.p, dtype=i64)
-        self.patch8 = buf(m * self.p, dtype=torch.int8)
-        self.patch = buf(m, self.p)
-        self.rel = buf(self.W, n, n, dtype=torch.int32)
-        self.code8 = buf(m * n, dtype=torch.uint8)
-        self.code = buf(m, n, dtype=i64)
-        # neighbour counts (18) | frontier (4) | dump column for non-neighbours
-        self.piece3 = buf(m, N_BUCKETS + 4 + 1)
-        self.ones = torch.full((m, n), 1.0 / n, dtype=f32, device=device)
-        self.corners = buf(m, 12, dtype=i64)
-        self.sat_vals = buf(m * 12)
-        self.front = buf(m, 4)
-        self.inv_area = buf(m, 4)
-
-    def pair_codes(self, u: torch.Tensor, status: torch.Tensor) -> torch.Tensor:
-        """Neighbour codes ``[W*N*N]`` uint8 (0..17 neighbour buckets, 22 otherwise, self 22)
-        for UAVs with relative-position keys ``u`` (int32 ``[W, N]``) and ``status`` ``[W*N]``."""
+    def pair_codes(self, u: torch.Tensor, rescuer: torch.Tensor | None) -> torch.Tensor:
+        """Pair codes ``[W*N*N]`` uint8 (row i, column j) for UAVs with relative-position keys
+        ``u`` (int32 ``[W, N]``): direction bucket 0..8 or NOT_NEIGHBOUR, plus RESCUER where j is
+        a ``rescuer`` (``[W*N]`` bool, None: nobody) within rescue_range. Diagonal: NOT_NEIGHBOUR.
+        """
         t, W, N = self.t, self.W, self.N
-        uj = (~status).view(W, N).to(torch.int32).mul_(t.rel_span).add_(t.rel_const).add_(u)
+        if rescuer is None:
+            uj = u + (t.rel_const + t.rel_span)
+        else:
+            uj = (~rescuer).view(W, N).to(torch.int32).mul_(t.rel_span).add_(t.rel_const).add_(u)
         torch.sub(uj.unsqueeze(1), u.unsqueeze(2), out=self.rel)
         code = torch.index_select(t.pair_code, 0, self.rel.view(-1), out=self.code8)
         code.view(W, N, N).diagonal(dim1=1, dim2=2).fill_(NOT_NEIGHBOUR)
         return code
 
-    def build(self, cell, energy, status, code8, cell_map, map_off, sat, sat_off):
+    def buckets(self, code: torch.Tensor, status: torch.Tensor) -> torch.Tensor:
+        """Neighbour buckets ``[W*N*N]`` uint8 from pair codes: direction + 9 when j is faulty
+        (0..17), NOT_NEIGHBOUR for non-neighbours (a fresh tensor)."""
+        W, N = self.W, self.N
+        b = code & (RESCUER - 1)
+        faulty9 = (~status).view(W, 1, N).to(torch.uint8).mul_(9)
+        b.view(W, N, N).add_(faulty9)
+        return b.clamp_max_(NOT_NEIGHBOUR)  # 18 + 9 -> 18
+
+    def build(self, cell, energy, status, bucket, cell_map, sat):
         """The observation ``[W*N, D]`` float32 (a fresh tensor).
 
-        ``cell`` / ``energy`` / ``status``: flat ``[W*N]``; ``code8``: :meth:`pair_codes`;
-        ``cell_map``: the flat int8 maps; ``map_off`` / ``sat_off``: ``[W*N, 1]`` offsets of each
-        UAV's world into the map and the flat summed-area tables.
+        ``cell`` / ``energy`` / ``status``: flat ``[W*N]``; ``bucket``: ``[W*N*N]`` uint8
+        neighbour buckets (0..17, NOT_NEIGHBOUR otherwise); ``cell_map``: ``[W, L*L+1]`` int8;
+        ``sat``: ``[W, L+1, L+1]`` summed-area tables (unused when sense_radius is 0).
         """
-        t, m = self.t, cell.shape[0]
-        p1 = self.piece1
-        torch.mul(energy, t.energy_scale, out=p1[:, 0])
-        p1[:, 1].copy_(status)
-        torch.index_select(t.pos_bits, 0, cell, out=p1[:, 2:])
-        pidx = torch.index_select(t.patch_idx, 0, cell, out=self.pidx).add_(map_off)
-        torch.index_select(cell_map, 0, pidx.view(-1), out=self.patch8)
-        self.patch.copy_(self.patch8.view(m, self.p))
-        p3 = self.piece3.zero_()
-        self.code.copy_(code8.view(m, self.N))
-        p3.scatter_add_(1, self.code, self.ones)
-        corners = torch.index_select(t.frontier_corners, 0, cell, out=self.corners).add_(sat_off)
-        vals = torch.index_select(sat.view(-1), 0, corners.view(-1), out=self.sat_vals)
-        torch.mm(vals.view(m, 12), t.frontier_sign, out=self.front)
-        inv = torch.index_select(t.frontier_inv_area, 0, cell, out=self.inv_area)
-        torch.mul(self.front, inv, out=p3[:, N_BUCKETS: N_BUCKETS + 4])
-        return torch.cat([p1, self.patch, p3[:, : N_BUCKETS + 4]], 1)
+        t, W, N, m, p = self.t, self.W, self.N, cell.shape[0], self.p
+        obs = torch.empty(m, t.obs_dim, dtype=torch.float32, device=cell.device)
+        torch.mul(energy, t.energy_scale, out=obs[:, 0])
+        obs[:, 1].copy_(status)
+        b = self.c0 - p
+        torch.index_select(t.pos_bits, 0, cell, out=obs[:, 2:b])
+        pidx = t.patch_idx.index_select(0, cell).view(W, N * p)
+        obs[:, b: self.c0].copy_(torch.gather(cell_map, 1, pidx).view(m, p))
+        # neighbour counts: non-neighbours land in the first frontier column, written after
+        counts = obs[:, self.c0: self.f0 + 1]
+        counts.zero_()
+        self.code.copy_(bucket.view(m, N))
+        counts.scatter_add_(1, self.code, self.ones)
+        if t.frontier:
+            corners = t.frontier_corners.index_select(0, cell).view(W, N * 12)
+            vals = torch.gather(sat.view(W, self.sat_w), 1, corners).view(m, 12)
+            front = torch.mm(vals, t.frontier_sign)
+            obs[:, self.f0:].copy_(front.mul_(t.frontier_inv_area.index_select(0, cell)))
+        else:
+            obs[:, self.f0:].zero_()
+        return obs

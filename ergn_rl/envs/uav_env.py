@@ -6,8 +6,6 @@ The rules, the step order and the emitted keys follow ``../shared/SCENARIO.md`` 
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -17,6 +15,7 @@ from torchrl.envs import EnvBase
 from .config import EnvConfig, observation_dim, validate_config
 from .observation import (
     N_BUCKETS,
+    RESCUER,
     ObservationBuilder,
     ObservationTables,
     cell_coords,
@@ -163,27 +162,12 @@ class UAVExplorationEnv(EnvBase):
         zeros = torch.zeros(C + 2, L + 1)
         self._sat_rows_x = torch.cat([step_x, zeros]).to(dev)  # [2C+2, L+1]
         self._sat_rows_y = torch.cat([step_y, zeros[:1]]).to(dev)  # [C+1, L+1]
-        # rescue: a healthy UAV within rescue_range. Either stamp the cells around rescuers on a
-        # map (a stencil per cell; cheap when the stencil is small) or compare all pairs.
-        sx, sy = square_offsets(min(L - 1, math.isqrt(cfg.rescue_d2)))
-        keep = sx * sx + sy * sy <= cfg.rescue_d2
-        sx, sy = sx[keep], sy[keep]
-        self._use_stencil = sx.numel() <= 4 * N
-        if self._use_stencil:
-            rx, ry = xs[:, None] + sx, ys[:, None] + sy
-            on = (rx >= 0) & (rx < L) & (ry >= 0) & (ry < L)
-            st = torch.where(on, rx * L + ry, C)
-            # rows C.. are for UAVs that cannot rescue: every entry is the marker
-            self._stencil = torch.cat([st, torch.full_like(st, C)]).to(dev)  # [2C, S]
-        near = t.pair_d2 <= cfg.rescue_d2
-        self._pair_near = torch.cat([near, torch.zeros_like(near)]).to(dev)
         self._recip = torch.cat([torch.zeros(1), 1.0 / torch.arange(1, N * K + 1)]).to(dev)
-        # offsets of each UAV's world in the flat buffers
-        wn = torch.arange(W * N, device=dev) // N
-        self._map_off = wn * (C + 1)  # [W*N]
-        self._map_off_k = self._map_off.view(W * N, 1)
-        self._sat_off = (wn * t.sat_stride).view(W * N, 1)
-        self._entry_ids = torch.arange(W * N * K, device=dev)
+        # explore bookkeeping runs on the int8 map itself (counts of explorers, then an election
+        # among them) when ids fit in int8, else on an int32 mirror of it
+        self._small_ids = N * K <= 125
+        work_dtype = torch.int8 if self._small_ids else torch.int32
+        self._entry_ids = (torch.arange(N * K, device=dev) + 2).to(work_dtype).expand(W, N * K)
         self._builder = ObservationBuilder(t, W, dev)
         self._sat_a = torch.empty(W * N * K, L + 1, device=dev)
         self._sat_c = torch.empty(W * N * K, L + 1, device=dev)
@@ -231,12 +215,9 @@ class UAVExplorationEnv(EnvBase):
     def _init_state(self) -> None:
         W, N, C, L, dev = self._W, self._N, self._C, self._L, self.device
         # explored maps: per world C cells (0/1) + one off-map marker (-1), flat int8
-        self._map = torch.zeros(W * (C + 1), dtype=torch.int8, device=dev)
-        self._map.view(W, C + 1)[:, C] = -1
-        self._count_buf = torch.zeros(W * (C + 1), dtype=torch.int32, device=dev)
-        self._claim_buf = torch.zeros(W * (C + 1), dtype=torch.int64, device=dev)
-        self._stamp_buf = torch.zeros(W * (C + 1), dtype=torch.int64, device=dev)
-        self._stamp = 0
+        self._map = torch.zeros(W, C + 1, dtype=torch.int8, device=dev)
+        self._map[:, C] = -1
+        self._work = self._map if self._small_ids else self._map.to(torch.int32)
         self._cell = torch.zeros(W, N, dtype=torch.int64, device=dev)
         self._energy = torch.zeros(W, N, dtype=torch.int64, device=dev)
         self._sat = torch.zeros(W, L + 1, L + 1, dtype=torch.float32, device=dev)
@@ -259,7 +240,7 @@ class UAVExplorationEnv(EnvBase):
     def explored(self) -> torch.Tensor:
         """The explored maps ``[W, L, L]`` bool (a view of the internal state: do not modify)."""
         W, C, L = self._W, self._C, self._L
-        return self._map.view(W, C + 1)[:, :C].view(torch.bool).view(W, L, L)
+        return self._map[:, :C].view(torch.bool).view(W, L, L)
 
     @property
     def positions(self) -> torch.Tensor:
@@ -337,13 +318,14 @@ class UAVExplorationEnv(EnvBase):
         self._cell = self._cell.index_copy(0, sel, cell)
         self._energy = self._energy.index_copy(0, sel, energy)
         # explored map: clear the reset worlds, then every UAV explores around itself
-        mp = self._map.view(W, C + 1)
+        mp = self._map
         mp[:, :C].masked_fill_(mask.view(W, 1), 0)
         idx = self._explore_index(self._cell.view(-1))
-        val = self._map.index_select(0, idx)
-        reset_entry = mask.repeat_interleave(N * self._K)
-        src = torch.where(reset_entry & (val == 0), torch.ones_like(val), val)
-        self._map.index_copy_(0, idx, src)
+        val = torch.gather(mp, 1, idx)
+        src = torch.where(mask.view(W, 1) & (val == 0), torch.ones_like(val), val)
+        mp.scatter_(1, idx, src)
+        if self._work is not self._map:
+            self._work.copy_(self._map)
         cov = mp[:, :C].sum(1, keepdim=True, dtype=torch.int64)
         m1 = mask.view(W, 1)
         self._coverage = torch.where(m1, cov, self._coverage)
@@ -358,10 +340,11 @@ class UAVExplorationEnv(EnvBase):
 
     # ------------------------------------------------------------------ step
     def _explore_index(self, cell: torch.Tensor) -> torch.Tensor:
-        """Flat map indices ``[W*N*K]`` of the cells the UAVs on ``cell`` ([W*N]) explore."""
+        """Map indices ``[W, N*K]`` of the cells the UAVs on ``cell`` ([W*N]) explore (the
+        off-map marker L*L for cells off the map)."""
         if self._K == 1:
-            return cell + self._map_off
-        return (self._explore_idx.index_select(0, cell) + self._map_off_k).view(-1)
+            return cell.view(self._W, self._N)
+        return self._explore_idx.index_select(0, cell).view(self._W, -1)
 
     def _parse_action(self, tensordict: TensorDictBase) -> torch.Tensor:
         B, N, W = tuple(self.batch_size), self._N, self._W
@@ -420,41 +403,46 @@ class UAVExplorationEnv(EnvBase):
         e1 = (e0 - h0 * cfg.energy_cost).clamp_min_(0) if cfg.energy_cost else e0
         h1 = e1 > 0
         faulted = h0 & ~h1
-        # 3. explore: count the explorers of each new cell, elect one entry per cell to count it
-        gcell = cell + self._map_off
-        if K == 1:
-            local, idx = cell, gcell
-        else:
-            local = self._explore_idx.index_select(0, cell)  # [M, K]
-            idx = (local + self._map_off_k).view(-1)
-            local = local.view(-1)
-        mp = self._map
-        val = mp.index_select(0, idx)
+        # 3. explore. On the work map (0 unexplored, 1 explored, -1 off the map): add 1 per
+        # healthy explorer on each unexplored cell (-> its number of explorers), then write each
+        # explorer's id (>= 2) there and read back the one that stuck: that entry counts the cell
+        idx = self._explore_index(cell)  # [W, N*K]
+        wk = self._work
+        val = torch.gather(wk, 1, idx)
         new = val == 0
-        new = new & h0 if K == 1 else (new.view(-1, K) & h0.unsqueeze(1)).view(-1)
-        cb = self._count_buf
-        cb.index_add_(0, idx, new.to(torch.int32))
-        cnt = cb.index_select(0, idx)
-        cb.index_fill_(0, idx, 0)
+        new &= h0.view(W, N) if K == 1 else h0.view(W, N, 1).expand(W, N, K).reshape(W, N * K)
+        new_w = new.to(wk.dtype)
+        wk.scatter_add_(1, idx, new_w)
+        cnt = torch.gather(wk, 1, idx) * new_w
         ids = self._entry_ids
-        self._claim_buf.index_copy_(0, idx, ids)
-        first = new & (self._claim_buf.index_select(0, idx) == ids)
-        mp.index_copy_(0, idx, val | (cnt > 0).to(torch.int8))
-        share = self._recip.index_select(0, cnt) * new
+        wk.scatter_(1, idx, torch.where(new, ids, val))
+        first = new & (torch.gather(wk, 1, idx) == ids)
+        final = val + new_w  # 1 on the new cells, unchanged elsewhere
+        wk.scatter_(1, idx, final)
+        if wk is not self._map:
+            self._map.scatter_(1, idx, final.to(torch.int8))
+        share = self._recip.index_select(0, cnt.view(-1).to(torch.int64)) * new.view(-1)
         if K > 1:
             share = share.view(W * N, K).sum(1)
-        coverage = self._coverage + first.view(W, -1).sum(1, keepdim=True)
-        # the summed-area table of the unexplored map loses the new cells
-        rows_x = local + (~first) * (C + 1)
-        a = torch.index_select(self._sat_rows_x, 0, rows_x, out=self._sat_a)
-        c = torch.index_select(self._sat_rows_y, 0, local, out=self._sat_c)
-        self._sat.baddbmm_(a.view(W, N * K, L + 1).transpose(1, 2), c.view(W, N * K, L + 1),
-                           alpha=-1.0)
-        # 4. rescue: rescuers are the UAVs healthy after spending
+        coverage = self._coverage + first.sum(1, keepdim=True)
+        # the summed-area table of the unexplored map loses the new cells (sense_radius 0: no
+        # frontier features, no table)
+        if self._tables.frontier:
+            local = idx.view(-1)
+            rows_x = local + (~first.view(-1)) * (C + 1)
+            a = torch.index_select(self._sat_rows_x, 0, rows_x, out=self._sat_a)
+            c = torch.index_select(self._sat_rows_y, 0, local, out=self._sat_c)
+            self._sat.baddbmm_(a.view(W, N * K, L + 1).transpose(1, 2),
+                               c.view(W, N * K, L + 1), alpha=-1.0)
+        # 4. rescue: rescuers are the UAVs healthy after spending (pair code bit RESCUER)
+        u = self._tables.u.index_select(0, cell).view(W, N)
+        bld = self._builder
         if cfg.rescue_energy > 0:
-            rescued = self._rescued(cell, gcell, h1)
+            code = bld.pair_codes(u, h1)
+            rescued = (code >= RESCUER).view(W * N, N).any(1) & ~h1
             energy = e1 + (cfg.rescue_energy - e1) * rescued
         else:
+            code = bld.pair_codes(u, None)
             rescued = torch.zeros_like(h1)
             energy = e1
         status = energy > 0
@@ -472,45 +460,29 @@ class UAVExplorationEnv(EnvBase):
         self._truncated = self._t >= cfg.max_steps
         self._terminated = coverage >= C
         # 7. observe
-        out = self._observe(cell, energy, status)
+        out = self._observe(cell, energy, status, bld.buckets(code, status))
         out["reward"] = reward
         return out
-
-    def _rescued(self, cell, gcell, h1) -> torch.Tensor:
-        """Faulty UAVs with a rescuer (healthy after spending) within rescue_range."""
-        W, N, C = self._W, self._N, self._C
-        if self._use_stencil:
-            # every rescuer stamps the cells within rescue_range; faulty UAVs read their cell
-            self._stamp += 1
-            rows = cell + (~h1) * C
-            marks = (self._stencil.index_select(0, rows) + self._map_off_k).view(-1)
-            self._stamp_buf.index_fill_(0, marks, self._stamp)
-            return (self._stamp_buf.index_select(0, gcell) == self._stamp) & ~h1
-        t = self._tables
-        u = t.u.index_select(0, cell).view(W, N)
-        uj = (~h1).view(W, N).to(torch.int32).mul_(t.rel_span).add_(t.rel_const).add_(u)
-        near = self._pair_near.index_select(0, (uj.unsqueeze(1) - u.unsqueeze(2)).view(-1))
-        return near.view(W * N, N).any(1) & ~h1
 
     def _observe_state(self) -> dict:
         cell = self._cell.view(-1)
         energy = self._energy.view(-1)
-        return self._observe(cell, energy, energy > 0)
+        status = energy > 0
+        u = self._tables.u.index_select(0, cell).view(self._W, self._N)
+        code = self._builder.pair_codes(u, None)
+        return self._observe(cell, energy, status, self._builder.buckets(code, status))
 
-    def _observe(self, cell, energy, status) -> dict:
-        t, b, W, N, C = self._tables, self._builder, self._W, self._N, self._C
-        u = t.u.index_select(0, cell).view(W, N)
-        code8 = b.pair_codes(u, status)
-        obs = b.build(cell, energy, status, code8, self._map, self._map_off_k, self._sat,
-                      self._sat_off)
-        explored = self._map.view(W, C + 1)[:, :C].view(torch.bool)
+    def _observe(self, cell, energy, status, bucket) -> dict:
+        C = self._C
+        obs = self._builder.build(cell, energy, status, bucket, self._map, self._sat)
         return {
             "obs": obs,
-            "adj": code8 < N_BUCKETS,
+            "adj": bucket < N_BUCKETS,
             "status": status,
             "energy": energy,
             "position": self._pos_tbl.index_select(0, cell),
-            "explored": explored.clone(memory_format=torch.contiguous_format),
+            "explored": self._map[:, :C].view(torch.bool).clone(
+                memory_format=torch.contiguous_format),
             "coverage": self._coverage,
             "repaired": self._repaired,
             "faults": self._faults,
