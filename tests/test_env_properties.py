@@ -305,4 +305,4 @@ def test_summed_area_table_stays_exact():
     td = env.reset()
     for _ in range(40):
         td = env.step_mdp(env.rand_step(td))
-        assert torch.equal(env._sat, sat_from_explored(env.explored))
+        assert torch.equal(env._s.sat, sat_from_explored(env.explored))

@@ -109,6 +109,27 @@ def test_transformed_env_step_counter_and_reward_sum():
     torch.testing.assert_close(nxt["agents", "episode_reward"][:, -1], total)
 
 
+def test_given_state_through_wrappers():
+    given = TensorDict({"agents": {"position": torch.tensor([[[0, 0], [0, 0]]] * 2),
+                                   "energy": torch.tensor([[3, 0]] * 2)}}, [2])
+    env = TransformedEnv(UAVExplorationEnv(size=5, uavs=2, batch_size=[2], seed=0),
+                         StepCounter(5))
+    out = env.reset(given.clone(), set_state=True)
+    assert out["agents", "position"].tolist() == given["agents", "position"].tolist()
+    assert out["agents", "status"].tolist() == [[True, False]] * 2
+    out = env.reset(given.clone(), set_state=False)
+    assert out["agents", "position"].tolist() != given["agents", "position"].tolist()
+    make = functools.partial(UAVExplorationEnv, size=5, uavs=2, batch_size=[2])
+    penv = ParallelEnv(2, make)
+    try:
+        penv.set_seed(0)
+        out = penv.reset(TensorDict({"agents": {"energy": torch.tensor([[[7, 0]] * 2] * 2)}},
+                                    [2, 2]), set_state=True)
+        assert out["agents", "energy"].tolist() == [[[7, 0]] * 2] * 2
+    finally:
+        penv.close()
+
+
 def test_seeding():
     def episode(seed):
         env = UAVExplorationEnv(size=8, uavs=4, batch_size=[3], seed=seed, max_steps=6)
@@ -148,12 +169,12 @@ def test_one_hot_actions():
 def test_invalid_actions(action, match):
     env = UAVExplorationEnv(size=6, uavs=3, batch_size=[1], seed=0)
     td = env.reset()
-    before = (env.positions.clone(), env._energy.clone(), env._t.clone())
+    before = (env.positions.clone(), env._s.energy.clone(), env._s.t.clone())
     td["agents", "action"] = action
     with pytest.raises(ValueError, match=match):
         env.step(td)
-    assert torch.equal(before[0], env.positions) and torch.equal(before[1], env._energy)
-    assert torch.equal(before[2], env._t)  # no state change
+    assert torch.equal(before[0], env.positions) and torch.equal(before[1], env._s.energy)
+    assert torch.equal(before[2], env._s.t)  # no state change
 
 
 def test_integral_float_actions_are_accepted():

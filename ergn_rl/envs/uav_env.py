@@ -29,7 +29,15 @@ __all__ = ["UAVExplorationEnv"]
 # action -> (dx, dy): 0 forward (y+1), 1 backward (y-1), 2 left (x-1), 3 right (x+1), 4 hover
 MOVES = ((0, 1), (0, -1), (-1, 0), (1, 0), (0, 0))
 N_ACTIONS = 5
-GIVEN_STATE_KEYS = (("agents", "position"), ("agents", "energy"))
+
+
+class _State:
+    """The state of all worlds (flattened batch ``W``): cells ``[W, N]`` (``x * L + y``), energies
+    ``[W, N]``, the explored maps ``[W, L*L+1]`` int8 (last: off-map marker -1), the summed-area
+    tables of the unexplored cells ``[W, L+1, L+1]``, counters and flags ``[W, 1]``."""
+
+    __slots__ = ("cell", "energy", "map", "work", "sat", "coverage", "repaired", "faults", "t",
+                 "terminated", "truncated")
 
 
 class UAVExplorationEnv(EnvBase):
@@ -205,6 +213,16 @@ class UAVExplorationEnv(EnvBase):
             ),
             shape=B, device=dev,
         )
+        # the state a reset may start from (reset(td, set_state=True)); declaring it lets
+        # TorchRL (and wrappers such as TransformedEnv) forward it to the reset
+        self.state_spec = Composite(
+            agents=Composite(
+                position=Bounded(0, L - 1, (*B, N, 2), dtype=torch.int64, device=dev),
+                energy=Unbounded(agent_shape, dtype=torch.int64, device=dev),
+                shape=agent_shape, device=dev,
+            ),
+            shape=B, device=dev,
+        )
         self.done_spec = Composite(
             done=Categorical(2, (*B, 1), dtype=torch.bool, device=dev),
             terminated=Categorical(2, (*B, 1), dtype=torch.bool, device=dev),
@@ -214,17 +232,18 @@ class UAVExplorationEnv(EnvBase):
 
     def _init_state(self) -> None:
         W, N, C, L, dev = self._W, self._N, self._C, self._L, self.device
+        self._s = _State()  # plain attributes: nn.Module.__setattr__ is slow in the step
         # explored maps: per world C cells (0/1) + one off-map marker (-1), flat int8
-        self._map = torch.zeros(W, C + 1, dtype=torch.int8, device=dev)
-        self._map[:, C] = -1
-        self._work = self._map if self._small_ids else self._map.to(torch.int32)
-        self._cell = torch.zeros(W, N, dtype=torch.int64, device=dev)
-        self._energy = torch.zeros(W, N, dtype=torch.int64, device=dev)
-        self._sat = torch.zeros(W, L + 1, L + 1, dtype=torch.float32, device=dev)
+        self._s.map = torch.zeros(W, C + 1, dtype=torch.int8, device=dev)
+        self._s.map[:, C] = -1
+        self._s.work = self._s.map if self._small_ids else self._s.map.to(torch.int32)
+        self._s.cell = torch.zeros(W, N, dtype=torch.int64, device=dev)
+        self._s.energy = torch.zeros(W, N, dtype=torch.int64, device=dev)
+        self._s.sat = torch.zeros(W, L + 1, L + 1, dtype=torch.float32, device=dev)
         zero = torch.zeros(W, 1, dtype=torch.int64, device=dev)
-        self._coverage, self._repaired, self._faults, self._t = zero, zero, zero, zero
+        self._s.coverage, self._s.repaired, self._s.faults, self._s.t = zero, zero, zero, zero
         false = torch.zeros(W, 1, dtype=torch.bool, device=dev)
-        self._terminated, self._truncated = false, false
+        self._s.terminated, self._s.truncated = false, false
         # a placeholder state (no random draw, so that the seed's first episode is the first reset)
         cell = torch.arange(N, device=dev).expand(W, N)
         energy = torch.full((W, N), self.config.energy_high, dtype=torch.int64, device=dev)
@@ -240,12 +259,12 @@ class UAVExplorationEnv(EnvBase):
     def explored(self) -> torch.Tensor:
         """The explored maps ``[W, L, L]`` bool (a view of the internal state: do not modify)."""
         W, C, L = self._W, self._C, self._L
-        return self._map[:, :C].view(torch.bool).view(W, L, L)
+        return self._s.map[:, :C].view(torch.bool).view(W, L, L)
 
     @property
     def positions(self) -> torch.Tensor:
         """``[W, N, 2]`` int64 positions of the current state (flattened batch)."""
-        return self._pos_tbl.index_select(0, self._cell.view(-1)).view(self._W, self._N, 2)
+        return self._pos_tbl.index_select(0, self._s.cell.view(-1)).view(self._W, self._N, 2)
 
     # ------------------------------------------------------------------ reset
     def _check_given(self, value, name: str, shape: tuple) -> torch.Tensor:
@@ -262,11 +281,6 @@ class UAVExplorationEnv(EnvBase):
                 raise ValueError(f"reset: ('agents', '{name}') must hold integers, got "
                                  "non-integer values")
         return value.to(torch.int64)
-
-    def _input_td_has_state(self, tensordict: TensorDictBase | None) -> bool:
-        if tensordict is None:
-            return False
-        return any(tensordict.get(k, None) is not None for k in GIVEN_STATE_KEYS)
 
     def _reset(self, tensordict: TensorDictBase | None = None, set_state: bool | None = None,
                **kwargs) -> TensorDictBase:
@@ -315,28 +329,28 @@ class UAVExplorationEnv(EnvBase):
                                    generator=self._gen, device=dev, dtype=torch.int64)
         else:
             energy = energy.index_select(0, sel)
-        self._cell = self._cell.index_copy(0, sel, cell)
-        self._energy = self._energy.index_copy(0, sel, energy)
+        self._s.cell = self._s.cell.index_copy(0, sel, cell)
+        self._s.energy = self._s.energy.index_copy(0, sel, energy)
         # explored map: clear the reset worlds, then every UAV explores around itself
-        mp = self._map
+        mp = self._s.map
         mp[:, :C].masked_fill_(mask.view(W, 1), 0)
-        idx = self._explore_index(self._cell.view(-1))
+        idx = self._explore_index(self._s.cell.view(-1))
         val = torch.gather(mp, 1, idx)
         src = torch.where(mask.view(W, 1) & (val == 0), torch.ones_like(val), val)
         mp.scatter_(1, idx, src)
-        if self._work is not self._map:
-            self._work.copy_(self._map)
+        if self._s.work is not self._s.map:
+            self._s.work.copy_(self._s.map)
         cov = mp[:, :C].sum(1, keepdim=True, dtype=torch.int64)
         m1 = mask.view(W, 1)
-        self._coverage = torch.where(m1, cov, self._coverage)
+        self._s.coverage = torch.where(m1, cov, self._s.coverage)
         sat = sat_from_explored(self.explored.index_select(0, sel))
-        self._sat = self._sat.index_copy(0, sel, sat)
+        self._s.sat = self._s.sat.index_copy(0, sel, sat)
         zero = torch.zeros((), dtype=torch.int64, device=dev)
-        self._repaired = torch.where(m1, zero, self._repaired)
-        self._faults = torch.where(m1, zero, self._faults)
-        self._t = torch.where(m1, zero, self._t)
-        self._terminated = self._terminated & ~m1
-        self._truncated = self._truncated & ~m1
+        self._s.repaired = torch.where(m1, zero, self._s.repaired)
+        self._s.faults = torch.where(m1, zero, self._s.faults)
+        self._s.t = torch.where(m1, zero, self._s.t)
+        self._s.terminated = self._s.terminated & ~m1
+        self._s.truncated = self._s.truncated & ~m1
 
     # ------------------------------------------------------------------ step
     def _explore_index(self, cell: torch.Tensor) -> torch.Tensor:
@@ -391,8 +405,8 @@ class UAVExplorationEnv(EnvBase):
         """
         cfg = self.config
         W, N, L, C, K = self._W, self._N, self._L, self._C, self._K
-        cell0 = self._cell.view(-1)
-        e0 = self._energy.view(-1)
+        cell0 = self._s.cell.view(-1)
+        e0 = self._s.energy.view(-1)
         h0 = e0 > 0
         # 1. move (a faulty UAV hovers: action 4, never a hit)
         ca = cell0 * 5 + 4
@@ -407,7 +421,7 @@ class UAVExplorationEnv(EnvBase):
         # healthy explorer on each unexplored cell (-> its number of explorers), then write each
         # explorer's id (>= 2) there and read back the one that stuck: that entry counts the cell
         idx = self._explore_index(cell)  # [W, N*K]
-        wk = self._work
+        wk = self._s.work
         val = torch.gather(wk, 1, idx)
         new = val == 0
         new &= h0.view(W, N) if K == 1 else h0.view(W, N, 1).expand(W, N, K).reshape(W, N * K)
@@ -419,12 +433,12 @@ class UAVExplorationEnv(EnvBase):
         first = new & (torch.gather(wk, 1, idx) == ids)
         final = val + new_w  # 1 on the new cells, unchanged elsewhere
         wk.scatter_(1, idx, final)
-        if wk is not self._map:
-            self._map.scatter_(1, idx, final.to(torch.int8))
+        if wk is not self._s.map:
+            self._s.map.scatter_(1, idx, final.to(torch.int8))
         share = self._recip.index_select(0, cnt.view(-1).to(torch.int64)) * new.view(-1)
         if K > 1:
             share = share.view(W * N, K).sum(1)
-        coverage = self._coverage + first.sum(1, keepdim=True)
+        coverage = self._s.coverage + first.sum(1, keepdim=True)
         # the summed-area table of the unexplored map loses the new cells (sense_radius 0: no
         # frontier features, no table)
         if self._tables.frontier:
@@ -432,7 +446,7 @@ class UAVExplorationEnv(EnvBase):
             rows_x = local + (~first.view(-1)) * (C + 1)
             a = torch.index_select(self._sat_rows_x, 0, rows_x, out=self._sat_a)
             c = torch.index_select(self._sat_rows_y, 0, local, out=self._sat_c)
-            self._sat.baddbmm_(a.view(W, N * K, L + 1).transpose(1, 2),
+            self._s.sat.baddbmm_(a.view(W, N * K, L + 1).transpose(1, 2),
                                c.view(W, N * K, L + 1), alpha=-1.0)
         # 4. rescue: rescuers are the UAVs healthy after spending (pair code bit RESCUER)
         u = self._tables.u.index_select(0, cell).view(W, N)
@@ -451,22 +465,22 @@ class UAVExplorationEnv(EnvBase):
         reward = share.mul_(cfg.new_cell_reward).add_(hit, alpha=-cfg.barrier_penalty)
         reward = reward.view(W, N).add_(glob)
         # 6. end, commit
-        self._cell = cell.view(W, N)
-        self._energy = energy.view(W, N)
-        self._coverage = coverage
-        self._faults = self._faults + faulted.view(W, N).sum(1, keepdim=True)
-        self._repaired = self._repaired + rescued.view(W, N).sum(1, keepdim=True)
-        self._t = self._t + 1
-        self._truncated = self._t >= cfg.max_steps
-        self._terminated = coverage >= C
+        self._s.cell = cell.view(W, N)
+        self._s.energy = energy.view(W, N)
+        self._s.coverage = coverage
+        self._s.faults = self._s.faults + faulted.view(W, N).sum(1, keepdim=True)
+        self._s.repaired = self._s.repaired + rescued.view(W, N).sum(1, keepdim=True)
+        self._s.t = self._s.t + 1
+        self._s.truncated = self._s.t >= cfg.max_steps
+        self._s.terminated = coverage >= C
         # 7. observe
         out = self._observe(cell, energy, status, bld.buckets(code, status))
         out["reward"] = reward
         return out
 
     def _observe_state(self) -> dict:
-        cell = self._cell.view(-1)
-        energy = self._energy.view(-1)
+        cell = self._s.cell.view(-1)
+        energy = self._s.energy.view(-1)
         status = energy > 0
         u = self._tables.u.index_select(0, cell).view(self._W, self._N)
         code = self._builder.pair_codes(u, None)
@@ -474,20 +488,20 @@ class UAVExplorationEnv(EnvBase):
 
     def _observe(self, cell, energy, status, bucket) -> dict:
         C = self._C
-        obs = self._builder.build(cell, energy, status, bucket, self._map, self._sat)
+        obs = self._builder.build(cell, energy, status, bucket, self._s.map, self._s.sat)
         return {
             "obs": obs,
             "adj": bucket < N_BUCKETS,
             "status": status,
             "energy": energy,
             "position": self._pos_tbl.index_select(0, cell),
-            "explored": self._map[:, :C].view(torch.bool).clone(
+            "explored": self._s.map[:, :C].view(torch.bool).clone(
                 memory_format=torch.contiguous_format),
-            "coverage": self._coverage,
-            "repaired": self._repaired,
-            "faults": self._faults,
-            "terminated": self._terminated,
-            "truncated": self._truncated,
+            "coverage": self._s.coverage,
+            "repaired": self._s.repaired,
+            "faults": self._s.faults,
+            "terminated": self._s.terminated,
+            "truncated": self._s.truncated,
         }
 
     # ------------------------------------------------------------------ output
@@ -534,14 +548,14 @@ class UAVExplorationEnv(EnvBase):
         return render_frame(
             explored=self.explored[world].cpu().numpy(),
             positions=pos.cpu().numpy(),
-            energy=self._energy[world].cpu().numpy(),
+            energy=self._s.energy[world].cpu().numpy(),
             adjacency=adj.cpu().numpy(),
             energy_scale=self.config.energy_norm,
-            step=int(self._t[world, 0]),
+            step=int(self._s.t[world, 0]),
             max_steps=self.config.max_steps,
-            coverage=int(self._coverage[world, 0]),
-            repaired=int(self._repaired[world, 0]),
-            faults=int(self._faults[world, 0]),
+            coverage=int(self._s.coverage[world, 0]),
+            repaired=int(self._s.repaired[world, 0]),
+            faults=int(self._s.faults[world, 0]),
         )
 
     def __repr__(self) -> str:
