@@ -10,7 +10,6 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-CONF = ROOT / "conf"
 
 # a scenario and budget small enough for a CLI run in a few seconds
 TINY = ["env=small", "train.total_frames=1600", "train.frames_per_batch=400",
@@ -22,11 +21,9 @@ TINY = ["env=small", "train.total_frames=1600", "train.frames_per_batch=400",
 
 def compose(overrides: list[str], config_name: str = "config"):
     """The config Hydra would build for ``python -m ergn_rl.train <overrides>``."""
-    from hydra import compose as hydra_compose
-    from hydra import initialize_config_dir
+    from ergn_rl.training.config import compose_config
 
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        return hydra_compose(config_name=config_name, overrides=overrides)
+    return compose_config(overrides, config_name)
 
 
 def run_cli(module: str, args: list[str], timeout: float = 300, check: bool = True,

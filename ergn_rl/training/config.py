@@ -3,6 +3,8 @@ allowed range, before an environment, a network or a file is created."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import torch
 from omegaconf import DictConfig
 
@@ -162,3 +164,15 @@ def apply_cli_overrides(base: DictConfig, composed: DictConfig, overrides: list[
             continue
         OmegaConf.update(out, key, OmegaConf.select(composed, key), merge=False)
     return out
+
+
+CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
+
+
+def compose_config(overrides: list[str] = (), config_name: str = "config") -> DictConfig:
+    """The config ``python -m ergn_rl.train <overrides>`` would build, composed in-process
+    (for notebooks, benchmarks and tests). Needs the repository's ``conf/`` (editable install)."""
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose(config_name=config_name, overrides=list(overrides))
