@@ -139,3 +139,10 @@ def test_bad_values_fail_fast_from_the_cli(tmp_path):
     proc = run_cli("ergn_rl.train", ["algo=nope", f"hydra.run.dir={tmp_path}"], check=False)
     assert proc.returncode != 0 and "algo" in proc.stderr
     assert not (tmp_path / "metrics.csv").exists()
+
+
+def test_wandb_logger_runs_offline(tiny, tmp_path):
+    run = tmp_path / "run"
+    run_cli("ergn_rl.train", ["algo=dqn", *tiny, "logger=wandb", "train.total_frames=800",
+                              "eval.episodes=0", f"hydra.run.dir={run}"])
+    assert list((run / "logs").rglob("offline-run-*")), "no offline wandb run written"

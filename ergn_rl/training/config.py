@@ -139,6 +139,11 @@ def validate_config(cfg: DictConfig) -> None:
            "an integer >= 1", cfg.collector.workers)
     _check(cfg.logger.backend in ("csv", "wandb", "tensorboard", "none"), "logger.backend",
            "csv | wandb | tensorboard | none", cfg.logger.backend)
+    if cfg.logger.backend == "tensorboard":
+        import importlib.util
+
+        _check(importlib.util.find_spec("tensorboard") is not None, "logger.backend",
+               "csv | wandb | none (tensorboard needs `pip install tensorboard`)", "tensorboard")
     if cfg.logger.backend == "wandb":
         _check(cfg.logger.get("mode", "offline") in ("offline", "online", "disabled"),
                "logger.mode", "offline | online | disabled", cfg.logger.get("mode"))
