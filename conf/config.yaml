@@ -32,12 +32,12 @@ train:
   tau: 0.005               # soft update rate
   hard_update_interval: 200  # updates between hard target copies (paper Algorithm 1 line 29)
   reward_scale: 0.1        # rewards are multiplied by this before the TD target (1.0 = raw)
-  team_reward: 0.0         # weight of the swarm-mean reward in each UAV's TD target, in [0, 1]
-  rescue_bonus: 0.0        # TD-target bonus to every UAV per repair event (env reward units)
+  team_reward: 0.5         # weight of the swarm-mean reward in each UAV's TD target, in [0, 1]
+  rescue_bonus: 20.0       # TD-target bonus to every UAV per repair event (env reward units)
   eps_init: 0.9            # epsilon at the start (paper eq. 20-21)
   eps_end: 0.05            # epsilon floor
   eps_frames: 400_000      # world-steps over which epsilon decays linearly to the floor
-  explore_policy: random   # where exploratory actions come from: random | frontier (scripted guide)
+  explore_policy: frontier # where exploratory actions come from: random | frontier (scripted guide)
   explore_uniform: 0.3     # with explore_policy=frontier: share of exploratory actions kept uniform
   checkpoint_every: 100_000  # world-steps between periodic checkpoints; 0 = final only
   log_every: 1             # collector batches between metric log lines
