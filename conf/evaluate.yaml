@@ -10,7 +10,9 @@ checkpoint: null       # a .pt file or a training run directory (uses checkpoint
 episodes: 100          # greedy episodes, all stepped at once as one batch of worlds
 seed: 12345            # evaluation seed (different from training seeds)
 device: auto           # cpu | cuda | auto
-gif: true              # record world 0 as episode.gif
+gif: true              # record world 0 as episode.gif (and its last frame as final_frame.png)
+gif_every: 1           # keep every k-th frame in the GIF (the last one always)
+label: null            # name of this policy in summary.json and reports (default: the algo)
 out_dir: null          # where to write the outputs (default: the Hydra run directory)
 
 hydra:

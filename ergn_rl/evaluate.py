@@ -31,7 +31,7 @@ def load_policy(cfg: DictConfig, overrides: list[str], device):
         train_cfg = config_of(ckpt)
         env_cfg = apply_cli_overrides(train_cfg, cfg, overrides,
                                       skip=("checkpoint", "episodes", "seed", "device", "gif",
-                                            "out_dir", "algo")).env
+                                            "gif_every", "label", "out_dir", "algo")).env
         scenario = B.env_kwargs(env_cfg)
         probe = B.make_env(scenario, 1, device)
         value_net = B.make_value_net_from_cfg(train_cfg.algo, probe.base_env.obs_dim, device)
@@ -56,15 +56,18 @@ def main(cfg: DictConfig) -> float:
     from ergn_rl.evaluation.outputs import format_table, save_eval_outputs
     from ergn_rl.training.config import resolve_device
 
-    if not (isinstance(cfg.episodes, int) and cfg.episodes >= 1):
-        raise ValueError(f"invalid config: episodes={cfg.episodes!r}; allowed: an integer >= 1")
+    for field in ("episodes", "gif_every"):
+        if not (isinstance(cfg[field], int) and cfg[field] >= 1):
+            raise ValueError(f"invalid config: {field}={cfg[field]!r}; allowed: an integer >= 1")
     device = resolve_device(cfg.device)
     hc = HydraConfig.get()
     policy, scenario, primers, label = load_policy(cfg, list(hc.overrides.task), device)
     torch.manual_seed(int(cfg.seed))
     result = evaluate_policy(policy, scenario, episodes=int(cfg.episodes), seed=int(cfg.seed),
-                             device=device, primers=primers, gif_world=0 if cfg.gif else None)
+                             device=device, primers=primers, gif_world=0 if cfg.gif else None,
+                             gif_every=int(cfg.gif_every))
     out_dir = cfg.out_dir or hc.runtime.output_dir
+    label = cfg.label or label
     summary = save_eval_outputs(result, out_dir, label=label)
     print(format_table(summary, title=f"{label}: {cfg.episodes} greedy episodes, "
                        f"L={scenario['size']} N={scenario['uavs']} -> {out_dir}"))

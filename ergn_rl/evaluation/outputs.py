@@ -33,7 +33,8 @@ def format_table(summary: dict, title: str = "") -> str:
 def save_eval_outputs(result: EvalResult, out_dir: str | Path, label: str = "policy",
                       plot: bool = True) -> dict:
     """Write ``summary.json``, ``episodes.csv``, ``coverage_curve.csv`` (+ ``coverage.png``,
-    ``episode.gif`` when frames were recorded) into ``out_dir``; return the summary."""
+    ``episode.gif`` and ``final_frame.png`` when frames were recorded) into ``out_dir``;
+    return the summary."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = {"label": label, **result.summary()}
@@ -61,7 +62,10 @@ def save_eval_outputs(result: EvalResult, out_dir: str | Path, label: str = "pol
         plot_coverage_curves({label: out / "coverage_curve.csv"}, out / "coverage.png",
                              cells=result.cells)
     if result.frames:
+        import imageio.v2 as imageio
+
         from ergn_rl.envs import save_gif
 
         save_gif(result.frames, out / "episode.gif")
+        imageio.imwrite(out / "final_frame.png", result.frames[-1])
     return summary

@@ -53,12 +53,12 @@ class EvalResult:
 @torch.no_grad()
 def evaluate_policy(policy, scenario: dict, episodes: int = 100, seed: int = 0,
                     device="cpu", primers: tuple = (), gif_world: int | None = None,
-                    max_steps: int | None = None) -> EvalResult:
+                    gif_every: int = 1, max_steps: int | None = None) -> EvalResult:
     """Roll ``policy`` out greedily for ``episodes`` episodes of ``scenario`` (env fields).
 
     All episodes run in one vectorised env of ``batch_size=[episodes]``; worlds that finish
     early (full coverage) keep their final coverage. ``gif_world`` records RGB frames of that
-    world into ``result.frames``.
+    world into ``result.frames`` (every ``gif_every``-th step, and always its last one).
     """
     from ergn_rl.training.builders import EPISODE_RETURN_KEY, make_env
 
@@ -72,7 +72,7 @@ def evaluate_policy(policy, scenario: dict, episodes: int = 100, seed: int = 0,
     faults = torch.zeros_like(repaired)
     frames = [env.base_env.render(world=gif_world)] if gif_world is not None else []
     with set_exploration_type(ExplorationType.DETERMINISTIC):
-        for _ in range(steps):
+        for t in range(1, steps + 1):
             td = env.step(policy(td))
             nxt = td.get("next")
             active = ~finished
@@ -81,7 +81,8 @@ def evaluate_policy(policy, scenario: dict, episodes: int = 100, seed: int = 0,
             faults = torch.where(active, nxt.get("faults").squeeze(-1), faults)
             curve.append(torch.where(active, nxt.get("coverage").squeeze(-1), curve[-1]))
             finished |= nxt.get("done").squeeze(-1)
-            if gif_world is not None and bool(active[gif_world]):
+            if gif_world is not None and bool(active[gif_world]) and (
+                    t % gif_every == 0 or t == steps or bool(finished[gif_world])):
                 frames.append(env.base_env.render(world=gif_world))
             td = step_mdp(td)
             if bool(finished.all()):
