@@ -107,7 +107,9 @@ def mean_curve(paths: list[Path], out: Path) -> Path:
     return out
 
 
-def make_report(root: Path, out: Path) -> Path:
+def make_report(root: Path, out: Path) -> tuple[Path, str]:
+    """Write ``report.md``, ``results.csv`` and the figures into ``out``; return
+    ``(report path, markdown table)``."""
     training, eval_only = find_runs(root)
     if not training and not eval_only:
         raise FileNotFoundError(f"no training runs (metrics.csv) or evaluations (summary.json) "
@@ -151,7 +153,20 @@ def make_report(root: Path, out: Path) -> Path:
     md += [f"![{f.stem}]({f.name})" for f in figures]
     (out / "report.md").write_text("\n".join(md) + "\n")
     print(table)
-    return out / "report.md"
+    return out / "report.md", table
+
+
+MARK_START, MARK_END = "<!-- results:start -->", "<!-- results:end -->"
+
+
+def inject(table: str, target: Path) -> None:
+    """Replace the text between the results markers of ``target`` with ``table``."""
+    text = target.read_text()
+    if MARK_START not in text or MARK_END not in text:
+        raise ValueError(f"{target} has no {MARK_START} ... {MARK_END} markers")
+    head, rest = text.split(MARK_START, 1)
+    _, tail = rest.split(MARK_END, 1)
+    target.write_text(f"{head}{MARK_START}\n{table}\n{MARK_END}{tail}")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -159,10 +174,15 @@ def main(argv: list[str] | None = None) -> None:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("dir", type=Path, help="a sweep directory (or any parent of runs)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default DIR/report)")
+    parser.add_argument("--inject", type=Path, action="append", default=[],
+                        help="also write the table between the <!-- results:start/end --> "
+                             "markers of this markdown file (repeatable)")
     args = parser.parse_args(argv)
     if not args.dir.is_dir():
         parser.error(f"not a directory: {args.dir}")
-    path = make_report(args.dir, args.out or args.dir / "report")
+    path, table = make_report(args.dir, args.out or args.dir / "report")
+    for target in args.inject:
+        inject(table, target)
     print(f"report written to {path}")
 
 

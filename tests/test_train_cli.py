@@ -117,8 +117,13 @@ def test_multirun_sweep_and_report(tiny, tmp_path):
     run_cli("ergn_rl.train", ["-m", "algo=dqn,ergn", "seed=0,1", *tiny,
                               "train.total_frames=800", f"hydra.sweep.dir={sweep}"])
     assert len(list(sweep.glob("*/metrics.csv"))) == 4
-    proc = run_cli("ergn_rl.report", [str(sweep), "--out", str(tmp_path / "report")])
+    page = tmp_path / "page.md"
+    page.write_text("intro\n<!-- results:start -->\nold\n<!-- results:end -->\noutro\n")
+    proc = run_cli("ergn_rl.report", [str(sweep), "--out", str(tmp_path / "report"),
+                                      "--inject", str(page)])
     assert "| dqn | 2 |" in proc.stdout and "| ergn | 2 |" in proc.stdout
+    text = page.read_text()
+    assert "old" not in text and "| dqn | 2 |" in text and text.endswith("outro\n")
     for name in ("report.md", "results.csv", "training_return.png", "coverage_per_step.png"):
         assert (tmp_path / "report" / name).exists(), name
 
