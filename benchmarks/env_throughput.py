@@ -13,6 +13,7 @@ the median shows interference, the best is the figure to compare).
 
     .venv/bin/python benchmarks/env_throughput.py                 # B = 1, 64, 1024, 8192
     .venv/bin/python benchmarks/env_throughput.py --batch 1024 --threads 1 --seconds 2
+    .venv/bin/python benchmarks/env_throughput.py --batch 1024 --profile   # top ops of a step
 """
 
 from __future__ import annotations
@@ -69,6 +70,28 @@ MODES = {"torchrl step": bench_torchrl_step, "torchrl rand_step": bench_rand_ste
          "raw": bench_raw}
 
 
+def profile(batch, gen, steps=20):
+    """Self CPU time per step of the ops of the raw step, largest first."""
+    from torch.profiler import ProfilerActivity
+    from torch.profiler import profile as torch_profile
+
+    env = UAVExplorationEnv(batch_size=[batch], seed=0)
+    env.reset()
+    acts = torch.randint(0, 5, (steps, batch * env.n_agents), generator=gen)
+    for i in range(5):
+        env._raw_step(acts[i])
+    with torch_profile(activities=[ProfilerActivity.CPU], record_shapes=True) as prof:
+        for i in range(steps):
+            env._raw_step(acts[i])
+    rows = sorted(prof.key_averages(group_by_input_shape=True),
+                  key=lambda e: -e.self_cpu_time_total)
+    total = sum(e.self_cpu_time_total for e in rows) / steps
+    print(f"B={batch}: {total / 1e3:.3f} ms of op time per raw step (profiler on)")
+    for e in rows[:25]:
+        print(f"{e.self_cpu_time_total / steps:9.1f} us {e.count // steps:3d}x {e.key:20s} "
+              f"{str(e.input_shapes)[:70]}")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--batch", type=int, nargs="*", default=[1, 64, 1024, 8192])
@@ -76,11 +99,16 @@ def main(argv=None):
     ap.add_argument("--seconds", type=float, default=1.0, help="per repeat")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--modes", nargs="*", default=list(MODES))
+    ap.add_argument("--profile", action="store_true",
+                    help="print the most expensive ops of the raw step (first --batch)")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     gen = torch.Generator().manual_seed(0)
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, defaults "
           f"(L=30, N=10, obs_dim={UAVExplorationEnv.observation_dim()})")
+    if args.profile:
+        profile(args.batch[0], gen)
+        return
     print(f"{'B':>6} {'mode':18} {'ms/step best':>12} {'agent-steps/s best':>19} "
           f"{'median':>10}")
     for b in args.batch:

@@ -70,9 +70,10 @@ class UAVExplorationEnv(EnvBase):
     for faulty ones (9); fraction of unexplored cells in the north/south/west/east rectangles of
     reach ``sense_radius`` (4). See :mod:`ergn_rl.envs.observation`.
 
-    Reset: a reset tensordict may carry ``("agents", "position")`` and/or ``("agents", "energy")``
-    to start from those values, and TorchRL's ``"_reset"`` mask ``[*B, 1]`` to reset only some
-    worlds. Faulty-at-reset UAVs (given energy 0) explore nothing at reset.
+    Reset: ``reset(td, set_state=True)`` starts from ``("agents", "position")`` and/or
+    ``("agents", "energy")`` in ``td`` (declared in ``state_spec``); TorchRL's ``"_reset"`` mask
+    ``[*B, 1]`` resets only some worlds (pass the current tensordict and ``set_state=False``, as
+    collectors do). At reset every UAV, faulty ones included, explores around its cell.
     """
 
     batch_locked = True
@@ -453,7 +454,7 @@ class UAVExplorationEnv(EnvBase):
         bld = self._builder
         if cfg.rescue_energy > 0:
             code = bld.pair_codes(u, h1)
-            rescued = (code >= RESCUER).view(W * N, N).any(1) & ~h1
+            rescued = (code.view(W * N, N).amax(1) >= RESCUER) & ~h1
             energy = e1 + (cfg.rescue_energy - e1) * rescued
         else:
             code = bld.pair_codes(u, None)
