@@ -1,0 +1,65 @@
+#!/usr/bin/env bash
+# Regenerates every number and figure of docs/results.md (about 75 min on a 2-core CPU).
+#   bash scripts/paper_results.sh [SWEEP_DIR]      (default multirun/paper)
+# Stage 1 trains the four variants x 3 seeds; stages 2-4 only evaluate, so
+#   SKIP_TRAIN=1 bash scripts/paper_results.sh DIR   re-evaluates an existing sweep.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PY:-.venv/bin/python}
+SWEEP=${1:-multirun/paper}
+FRAMES=${FRAMES:-400000}
+
+# 1. training: 4 variants x 3 seeds, two jobs at a time (joblib launcher), one thread each
+if [ -z "${SKIP_TRAIN:-}" ]; then
+  $PY -m ergn_rl.train -m hydra/launcher=local hydra.launcher.n_jobs=2 threads=1 \
+    seed=0,1,2 algo=dqn,dgn,ergn,ergn_lstm train.total_frames="$FRAMES" \
+    train.eps_frames=$((FRAMES / 2)) train.updates_per_batch=20 eval.episodes=100 \
+    hydra.sweep.dir="$SWEEP"
+fi
+
+# 2. every final checkpoint: 100 greedy episodes with ergn_rl.evaluate (GIF every 4th step)
+for run in "$SWEEP"/*_s*/; do
+  $PY -m ergn_rl.evaluate checkpoint="$run" episodes=100 gif_every=4 \
+    out_dir="$run/evaluation" hydra.run.dir="$run/evaluation"
+done
+
+# 3. scripted baselines on the same scenario and evaluation seed
+for algo in random frontier; do
+  $PY -m ergn_rl.evaluate algo=$algo episodes=100 gif_every=4 \
+    out_dir="$SWEEP/baselines/$algo" hydra.run.dir="$SWEEP/baselines/$algo"
+done
+
+# 4. generalisation of the best ERGN-LSTM seed (highest final coverage), no retraining
+best=$($PY - "$SWEEP" <<'PYEOF'
+import json, pathlib, sys
+runs = sorted(pathlib.Path(sys.argv[1]).glob("*_ergn_lstm_s*/evaluation/summary.json"))
+print(max(runs, key=lambda p: json.loads(p.read_text())["coverage_final_mean"]).parent.parent)
+PYEOF
+)
+echo "best ERGN-LSTM run: $best"
+for spec in "uavs5 env.uavs=5" "uavs20 env.uavs=20" "size40 env.size=40"; do
+  set -- $spec
+  $PY -m ergn_rl.evaluate checkpoint="$best" episodes=100 gif=false "$2" \
+    label="ergn_lstm@$1" out_dir="$SWEEP/generalisation/$1" \
+    hydra.run.dir="$SWEEP/generalisation/$1"
+done
+
+# 5. the report: table (mean and 95% CI across seeds) and figures, injected into the docs
+$PY -m ergn_rl.report "$SWEEP" --out docs/results --inject docs/results.md --inject README.md
+
+# 6. small artifacts next to the report: per-run logs and summaries, final checkpoints, frames
+for run in "$SWEEP"/*_s*/; do
+  name=$(basename "$run"); dst=docs/results/runs/$name; mkdir -p "$dst"
+  cp "$run/metrics.csv" "$run/config.yaml" "$run/summary.json" "$dst/"
+  cp "$run/evaluation/summary.json" "$dst/evaluation_summary.json"
+  cp "$run/evaluation/coverage_curve.csv" "$dst/evaluation_coverage_curve.csv"
+  cp "$run/checkpoints/final.pt" "$dst/final.pt"
+done
+for g in "$SWEEP"/baselines/* "$SWEEP"/generalisation/*; do
+  dst=docs/results/evaluations/$(basename "$g"); mkdir -p "$dst"
+  cp "$g/summary.json" "$g/coverage_curve.csv" "$dst/"
+done
+cp "$SWEEP/baselines/random/final_frame.png" docs/results/final_frame_random.png
+cp "$SWEEP/baselines/random/episode.gif" docs/results/episode_random.gif
+cp "$best/evaluation/final_frame.png" docs/results/final_frame_ergn_lstm.png
+cp "$best/evaluation/episode.gif" docs/results/episode_ergn_lstm.gif
