@@ -163,14 +163,15 @@ class UAVExplorationEnv(EnvBase):
         tx, ty = xs[:, None] + dx, ys[:, None] + dy
         on = (tx >= 0) & (tx < L) & (ty >= 0) & (ty < L)
         self._explore_idx = torch.where(on, tx * L + ty, C).to(dev)  # [C, K]
-        # summed-area-table update rows: step_x[c] = (x_c < X), step_y[c] = (y_c < Y) for
-        # X, Y = 0..L; row C (the off-map marker) and rows C+1.. (not a first discovery) are zero
+        # summed-area-table update rows, [step_x | step_y] per entry: step_x[c] = (x_c < X),
+        # step_y[c] = (y_c < Y) for X, Y = 0..L. Row C is the off-map marker (zeros); rows C+1..
+        # are for entries that discovered nothing (step_x zero)
         ar = torch.arange(L + 1)
-        step_x = (xs[:, None] < ar).to(torch.float32)
-        step_y = (ys[:, None] < ar).to(torch.float32)
-        zeros = torch.zeros(C + 2, L + 1)
-        self._sat_rows_x = torch.cat([step_x, zeros]).to(dev)  # [2C+2, L+1]
-        self._sat_rows_y = torch.cat([step_y, zeros[:1]]).to(dev)  # [C+1, L+1]
+        step_x = torch.cat([(xs[:, None] < ar), torch.zeros(1, L + 1, dtype=torch.bool)])
+        step_y = torch.cat([(ys[:, None] < ar), torch.zeros(1, L + 1, dtype=torch.bool)])
+        rows = torch.cat([torch.cat([step_x, step_y], 1),
+                          torch.cat([torch.zeros_like(step_x), step_y], 1)])
+        self._sat_rows = rows.to(torch.float32).to(dev)  # [2(C+1), 2(L+1)]
         self._recip = torch.cat([torch.zeros(1), 1.0 / torch.arange(1, N * K + 1)]).to(dev)
         # explore bookkeeping runs on the int8 map itself (counts of explorers, then an election
         # among them) when ids fit in int8, else on an int32 mirror of it
@@ -178,8 +179,7 @@ class UAVExplorationEnv(EnvBase):
         work_dtype = torch.int8 if self._small_ids else torch.int32
         self._entry_ids = (torch.arange(N * K, device=dev) + 2).to(work_dtype).expand(W, N * K)
         self._builder = ObservationBuilder(t, W, dev)
-        self._sat_a = torch.empty(W * N * K, L + 1, device=dev)
-        self._sat_c = torch.empty(W * N * K, L + 1, device=dev)
+        self._sat_ac = torch.empty(W * N * K, 2 * (L + 1), device=dev)
 
     def _make_specs(self) -> None:
         cfg, dev = self.config, self.device
@@ -443,12 +443,10 @@ class UAVExplorationEnv(EnvBase):
         # the summed-area table of the unexplored map loses the new cells (sense_radius 0: no
         # frontier features, no table)
         if self._tables.frontier:
-            local = idx.view(-1)
-            rows_x = local + (~first.view(-1)) * (C + 1)
-            a = torch.index_select(self._sat_rows_x, 0, rows_x, out=self._sat_a)
-            c = torch.index_select(self._sat_rows_y, 0, local, out=self._sat_c)
-            self._s.sat.baddbmm_(a.view(W, N * K, L + 1).transpose(1, 2),
-                               c.view(W, N * K, L + 1), alpha=-1.0)
+            rows = idx.view(-1) + (~first.view(-1)) * (C + 1)
+            ac = torch.index_select(self._sat_rows, 0, rows, out=self._sat_ac)
+            ac = ac.view(W, N * K, 2 * (L + 1))
+            self._s.sat.baddbmm_(ac[:, :, : L + 1].transpose(1, 2), ac[:, :, L + 1:], alpha=-1.0)
         # 4. rescue: rescuers are the UAVs healthy after spending (pair code bit RESCUER)
         u = self._tables.u.index_select(0, cell).view(W, N)
         bld = self._builder
