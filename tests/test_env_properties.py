@@ -297,12 +297,21 @@ def test_crowded_episodes_with_many_rescues_match_reference(rescue_range):
     assert sum(r.repaired for r in refs) > 0  # range 0 still rescues on the same cell
 
 
-def test_summed_area_table_stays_exact():
-    """The incrementally updated summed-area table equals one rebuilt from the explored map."""
+@pytest.mark.parametrize("explore_radius", [0, 1])
+def test_summed_area_table_stays_exact(explore_radius):
+    """The incrementally updated summed-area table equals one rebuilt from the explored map, both
+    when most worlds find new cells (one batched update) and when few do (only those updated)."""
     from ergn_rl.envs.observation import sat_from_explored
 
-    env = UAVExplorationEnv(size=9, uavs=5, explore_radius=1, batch_size=[4], seed=3)
+    env = UAVExplorationEnv(size=9, uavs=5, explore_radius=explore_radius, batch_size=[16],
+                            seed=3, energy_init=(2, 30))
     td = env.reset()
     for _ in range(40):
+        td = env.step_mdp(env.rand_step(td))
+        assert torch.equal(env._s.sat, sat_from_explored(env.explored))
+    energy = torch.zeros(16, 5, dtype=torch.int64)
+    energy[:3] = 50  # 13 worlds of faulty UAVs: few worlds find anything
+    td = env.reset(TensorDict({"agents": {"energy": energy}}, [16]), set_state=True)
+    for _ in range(20):
         td = env.step_mdp(env.rand_step(td))
         assert torch.equal(env._s.sat, sat_from_explored(env.explored))

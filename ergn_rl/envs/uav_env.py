@@ -405,7 +405,7 @@ class UAVExplorationEnv(EnvBase):
         ``explored``, ``coverage``, ``repaired``, ``faults``, ``terminated``, ``truncated``).
         """
         cfg = self.config
-        W, N, L, C, K = self._W, self._N, self._L, self._C, self._K
+        W, N, C, K = self._W, self._N, self._C, self._K
         cell0 = self._s.cell.view(-1)
         e0 = self._s.energy.view(-1)
         h0 = e0 > 0
@@ -443,10 +443,7 @@ class UAVExplorationEnv(EnvBase):
         # the summed-area table of the unexplored map loses the new cells (sense_radius 0: no
         # frontier features, no table)
         if self._tables.frontier:
-            rows = idx.view(-1) + (~first.view(-1)) * (C + 1)
-            ac = torch.index_select(self._sat_rows, 0, rows, out=self._sat_ac)
-            ac = ac.view(W, N * K, 2 * (L + 1))
-            self._s.sat.baddbmm_(ac[:, :, : L + 1].transpose(1, 2), ac[:, :, L + 1:], alpha=-1.0)
+            self._update_sat(idx, first)
         # 4. rescue: rescuers are the UAVs healthy after spending (pair code bit RESCUER)
         u = self._tables.u.index_select(0, cell).view(W, N)
         bld = self._builder
@@ -476,6 +473,28 @@ class UAVExplorationEnv(EnvBase):
         out = self._observe(cell, energy, status, bld.buckets(code, status))
         out["reward"] = reward
         return out
+
+    def _update_sat(self, idx: torch.Tensor, first: torch.Tensor) -> None:
+        """Remove the newly explored cells (``first`` entries of ``idx``, ``[W, N*K]``) from the
+        summed-area tables: ``S -= sum_m step_x(x_m) step_y(y_m)^T``, one batched matmul. On CPU,
+        when few worlds found anything, only those worlds are updated (same result)."""
+        W, C, L, M = self._W, self._C, self._L, idx.shape[1]
+        sat = self._s.sat
+        if self.device.type == "cpu":
+            worlds = first.any(1).nonzero().squeeze(1)
+            n = int(worlds.numel())
+            if n == 0:
+                return
+            if 2 * n < W:
+                sub_idx, sub_first = idx.index_select(0, worlds), first.index_select(0, worlds)
+                rows = (sub_idx + (~sub_first) * (C + 1)).view(-1)
+                ac = self._sat_rows.index_select(0, rows).view(n, M, 2 * (L + 1))
+                delta = torch.bmm(ac[:, :, : L + 1].transpose(1, 2), ac[:, :, L + 1:])
+                sat.index_add_(0, worlds, delta, alpha=-1.0)
+                return
+        rows = idx.view(-1) + (~first.view(-1)) * (C + 1)
+        ac = torch.index_select(self._sat_rows, 0, rows, out=self._sat_ac).view(W, M, 2 * (L + 1))
+        sat.baddbmm_(ac[:, :, : L + 1].transpose(1, 2), ac[:, :, L + 1:], alpha=-1.0)
 
     def _observe_state(self) -> dict:
         cell = self._s.cell.view(-1)
