@@ -297,6 +297,26 @@ def test_crowded_episodes_with_many_rescues_match_reference(rescue_range):
     assert sum(r.repaired for r in refs) > 0  # range 0 still rescues on the same cell
 
 
+def test_large_explore_squares_use_the_int32_mirror_and_match_reference():
+    """N * (2r+1)^2 > 125 explorer entries per world: bookkeeping on an int32 mirror map."""
+    cfg = dict(size=7, uavs=6, max_steps=30, comm_range=2.0, explore_radius=2, energy_init=(2, 6),
+               energy_cost=1, rescue_range=1.0, rescue_energy=4, new_cell_reward=10.0,
+               barrier_penalty=10.0, global_scale=100.0, view_radius=2, sense_radius=3)
+    env = UAVExplorationEnv(**cfg, batch_size=[3], seed=2)
+    assert env._s.work is not env._s.map
+    td = env.reset()
+    refs = [RefWorld(cfg, td["agents", "position"][w].tolist(), td["agents", "energy"][w].tolist())
+            for w in range(3)]
+    gen = torch.Generator().manual_seed(1)
+    for _ in range(30):
+        act = torch.randint(0, 5, (3, 6), generator=gen)
+        td["agents", "action"] = act
+        stepped = env.step(td)
+        for w in range(3):
+            check_world(stepped["next"], refs[w], reward=refs[w].step(act[w].tolist()), world=w)
+        td = env.step_mdp(stepped)
+
+
 @pytest.mark.parametrize("explore_radius", [0, 1])
 def test_summed_area_table_stays_exact(explore_radius):
     """The incrementally updated summed-area table equals one rebuilt from the explored map, both
