@@ -32,15 +32,7 @@ def plot_coverage_curves(curves: dict[str, str | Path], out: str | Path, cells: 
         ax.fill_between(c["step"], lo, hi, alpha=0.2)
     if cells:
         ax.axhline(cells, color="grey", lw=0.8, ls="--")
-    ax.set_xlabel("time step")
-    ax.set_ylabel("explored cells")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(out)
-    plt.close(fig)
-    return Path(out)
+    return _finish(fig, ax, out, "time step", "explored cells", title)
 
 
 def plot_training_curves(runs: dict[str, list[dict[str, list[float]]]], column: str,
@@ -60,15 +52,7 @@ def plot_training_curves(runs: dict[str, list[dict[str, list[float]]]], column: 
         ax.plot(frames, _smooth(mean), label=f"{label} (n={len(series)})")
         ax.fill_between(frames, _smooth([min(v) for v in vals]), _smooth([max(v) for v in vals]),
                         alpha=0.15)
-    ax.set_xlabel("training frames (world-steps)")
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(out)
-    plt.close(fig)
-    return Path(out)
+    return _finish(fig, ax, out, "training frames (world-steps)", ylabel, title)
 
 
 def plot_bars(values: dict[str, tuple[float, float]], out: str | Path, ylabel: str,
@@ -79,9 +63,18 @@ def plot_bars(values: dict[str, tuple[float, float]], out: str | Path, ylabel: s
     ax.bar(labels, [values[k][0] for k in labels],
            yerr=[0 if values[k][1] != values[k][1] else values[k][1] for k in labels],
            capsize=4, color="tab:blue", alpha=0.8)
+    ax.tick_params(axis="x", labelrotation=20)
+    return _finish(fig, ax, out, "", ylabel, title, legend=False)
+
+
+def _finish(fig, ax, out, xlabel: str, ylabel: str, title: str, legend: bool = True) -> Path:
+    """Label, grid, legend, save and close a figure."""
+    ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
-    ax.grid(alpha=0.3, axis="y")
+    ax.grid(alpha=0.3)
+    if legend:
+        ax.legend()
     fig.tight_layout()
     fig.savefig(out)
     plt.close(fig)
