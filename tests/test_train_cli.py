@@ -112,9 +112,11 @@ def test_multi_sync_collector_with_two_workers(tiny, tmp_path):
     assert int(rows[-1]["frames"]) >= 1600 and int(rows[-1]["updates"]) > 0
 
 
-def test_multirun_sweep_and_report(tiny, tmp_path):
+@pytest.mark.parametrize("launcher", ["basic", "local"])
+def test_multirun_sweep_and_report(launcher, tiny, tmp_path):
     sweep = tmp_path / "sweep"
-    run_cli("ergn_rl.train", ["-m", "algo=dqn,ergn", "seed=0,1", *tiny,
+    extra = [] if launcher == "basic" else ["hydra/launcher=local", "hydra.launcher.n_jobs=2"]
+    run_cli("ergn_rl.train", ["-m", *extra, "algo=dqn,ergn", "seed=0,1", *tiny,
                               "train.total_frames=800", f"hydra.sweep.dir={sweep}"])
     assert len(list(sweep.glob("*/metrics.csv"))) == 4
     page = tmp_path / "page.md"
@@ -151,3 +153,9 @@ def test_wandb_logger_runs_offline(tiny, tmp_path):
     run_cli("ergn_rl.train", ["algo=dqn", *tiny, "logger=wandb", "train.total_frames=800",
                               "eval.episodes=0", f"hydra.run.dir={run}"])
     assert list((run / "logs").rglob("offline-run-*")), "no offline wandb run written"
+
+
+def test_slurm_launcher_config_resolves():
+    proc = run_cli("ergn_rl.train", ["hydra/launcher=slurm", "--cfg", "hydra", "-p",
+                                     "hydra.launcher"])
+    assert "SlurmLauncher" in proc.stdout and "timeout_min: 120" in proc.stdout
