@@ -21,7 +21,7 @@ train:
   storage: tensor          # tensor (RAM) | memmap (disk-backed, LazyMemmapStorage)
   sampler: uniform         # uniform | prioritized (needs torchrl's C++ extension; see docs)
   batch_size: 128          # world-steps per gradient step
-  updates_per_batch: 20    # gradient steps per collector batch (2 x 128 samples per 100 frames)
+  updates_per_batch: 20    # gradient steps per collector batch (20 x 128 / 1600: each frame replayed 1.6 times)
   gamma: 0.99              # discount
   lr: 3.0e-4               # Adam learning rate
   weight_decay: 0.0        # Adam weight decay
