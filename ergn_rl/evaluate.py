@@ -22,6 +22,7 @@ log = logging.getLogger("ergn_rl")
 
 def load_policy(cfg: DictConfig, overrides: list[str], device):
     """``(policy, scenario, primers, label)`` for a checkpoint or a scripted ``algo``."""
+    from ergn_rl.envs import UAVExplorationEnv
     from ergn_rl.training import builders as B
     from ergn_rl.training.checkpoint import config_of, load_checkpoint
     from ergn_rl.training.config import apply_cli_overrides, validate_env_fields
@@ -34,6 +35,14 @@ def load_policy(cfg: DictConfig, overrides: list[str], device):
                                             "gif_every", "label", "out_dir", "algo")).env
         scenario = B.env_kwargs(env_cfg)
         probe = B.make_env(scenario, 1, device)
+        trained_dim = UAVExplorationEnv.observation_dim(**B.env_kwargs(train_cfg.env))
+        if probe.base_env.obs_dim != trained_dim:
+            raise ValueError(
+                f"invalid config: env.size={scenario['size']} / env.view_radius="
+                f"{scenario['view_radius']} give obs_dim {probe.base_env.obs_dim}, but the "
+                f"checkpoint was trained with obs_dim {trained_dim} (size {train_cfg.env.size}): "
+                "the binary position code has ceil(log2 size) bits, so only sizes with the same "
+                "bit count and the same view_radius can reuse it")
         value_net = B.make_value_net_from_cfg(train_cfg.algo, probe.base_env.obs_dim, device)
         value_net.load_state_dict(ckpt["value_net"])
         policy = B.make_qvalue_actor(value_net, probe.full_action_spec_unbatched.to(device))

@@ -59,18 +59,23 @@ def find_runs(root: Path) -> tuple[dict, dict]:
     return training, eval_only
 
 
-def _cell(values: list[float]) -> str:
-    s = mean_ci(values)
-    if s["n"] == 0:
+def _cell(evals: list[dict], key: str, scale: float = 1.0) -> str:
+    """Several runs: mean of their means ± t-CI across runs. One run: its mean ± its own
+    per-episode CI (as in its summary)."""
+    values = [e[f"{key}_mean"] * scale for e in evals if e[f"{key}_mean"] == e[f"{key}_mean"]]
+    if not values:
         return "-"
-    if s["n"] == 1:
-        return f"{s['mean']:.1f}"
+    if len(values) == 1:
+        ci = evals[0].get(f"{key}_ci95", float("nan")) * scale
+        return f"{values[0]:.1f}" + (f" ± {ci:.1f}" if ci == ci else "")
+    s = mean_ci(values)
     return f"{s['mean']:.1f} ± {s['ci95']:.1f}"
 
 
 def build_table(training: dict, eval_only: dict) -> tuple[str, list[dict]]:
     header = ["variant", "seeds"] + [c[1] for c in COLUMNS] + \
-        ["full map explored", "train min", "paper cells", "paper repaired", "paper reward"]
+        ["full map: % of episodes", "full map: step", "train min", "paper cells",
+         "paper repaired", "paper reward"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     rows = []
     groups = {**{k: ("train", v) for k, v in training.items()},
@@ -78,14 +83,15 @@ def build_table(training: dict, eval_only: dict) -> tuple[str, list[dict]]:
     for name in sorted(groups, key=lambda k: (ORDER.index(k) if k in ORDER else 99, k)):
         kind, runs = groups[name]
         evals = [r["eval"] for r in runs if r.get("eval")]
-        cells = [_cell([e[f"{key}_mean"] for e in evals]) for key, _ in COLUMNS]
-        full = _cell([100 * e["full_fraction"] for e in evals])
-        minutes = _cell([r["train"]["train_seconds"] / 60 for r in runs
-                         if r.get("train", {}).get("train_seconds")]) if kind == "train" else "-"
+        cells = [_cell(evals, key) for key, _ in COLUMNS]
+        full = [f"{mean_ci([100 * e['full_fraction'] for e in evals])['mean']:.0f} %",
+                _cell(evals, "full_step")]
+        seconds = [r["train"]["train_seconds"] / 60 for r in runs
+                   if r.get("train", {}).get("train_seconds")]
+        minutes = _cell([{"t_mean": m} for m in seconds], "t") if kind == "train" else "-"
         paper = PAPER.get(name, ("-", "-", "-"))
-        n = len(evals) if kind == "train" else f"eval ({len(evals)})"
-        lines.append("| " + " | ".join([name, str(n), *cells, f"{full} %", minutes, *paper])
-                     + " |")
+        n = len(evals) if kind == "train" else "eval"
+        lines.append("| " + " | ".join([name, str(n), *cells, *full, minutes, *paper]) + " |")
         rows.append({"variant": name, "runs": len(evals),
                      **{f"{k}_mean": mean_ci([e[f'{k}_mean'] for e in evals])["mean"]
                         for k, _ in COLUMNS},
@@ -116,7 +122,8 @@ def make_report(root: Path, out: Path) -> tuple[Path, str]:
                                 f"under {root}")
     out.mkdir(parents=True, exist_ok=True)
     table, rows = build_table(training, eval_only)
-    metrics = {k: [r["metrics"] for r in v] for k, v in training.items()}
+    metrics = {k: [r["metrics"] for r in training[k]]
+               for k in sorted(training, key=lambda k: ORDER.index(k) if k in ORDER else 99)}
     figures = []
     if metrics:
         figures.append(plot_training_curves(metrics, "episode_return", out / "training_return.png",
@@ -133,14 +140,16 @@ def make_report(root: Path, out: Path) -> tuple[Path, str]:
         if evals:
             s = mean_ci([e["repaired_mean"] for e in evals])
             bars[name] = (s["mean"], s["ci95"])
-    order = sorted(curves, key=lambda k: ORDER.index(k) if k in ORDER else 99)
+    # the figures compare policies on the training scenario; "variant@change" rows
+    # (generalisation evaluations) stay in the table only
+    order = sorted((k for k in curves if "@" not in k),
+                   key=lambda k: ORDER.index(k) if k in ORDER else 99)
     if curves:
         figures.append(plot_coverage_curves({k: curves[k] for k in order},
                                             out / "coverage_per_step.png",
                                             title="Explored cells per time step (Fig. 10)"))
     if bars:
-        figures.append(plot_bars({k: bars[k] for k in sorted(
-            bars, key=lambda k: ORDER.index(k) if k in ORDER else 99)}, out / "repaired.png",
+        figures.append(plot_bars({k: bars[k] for k in order if k in bars}, out / "repaired.png",
             "repaired UAVs per episode", "Repairs per episode (Fig. 12)"))
     with open(out / "results.csv", "w") as fh:
         if rows:

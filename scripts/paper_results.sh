@@ -29,7 +29,9 @@ for algo in random frontier; do
     out_dir="$SWEEP/baselines/$algo" hydra.run.dir="$SWEEP/baselines/$algo"
 done
 
-# 4. generalisation of the best ERGN-LSTM seed (highest final coverage), no retraining
+# 4. generalisation of the best ERGN-LSTM seed (highest final coverage), no retraining.
+#    L=40 cannot reuse a policy trained at L=30: positions are coded in ceil(log2 L) bits
+#    (5 -> 6), so evaluate.py refuses it; L=32 is the largest map with the same code.
 best=$($PY - "$SWEEP" <<'PYEOF'
 import json, pathlib, sys
 runs = sorted(pathlib.Path(sys.argv[1]).glob("*_ergn_lstm_s*/evaluation/summary.json"))
@@ -37,7 +39,7 @@ print(max(runs, key=lambda p: json.loads(p.read_text())["coverage_final_mean"]).
 PYEOF
 )
 echo "best ERGN-LSTM run: $best"
-for spec in "uavs5 env.uavs=5" "uavs20 env.uavs=20" "size40 env.size=40"; do
+for spec in "uavs5 env.uavs=5" "uavs20 env.uavs=20" "size32 env.size=32"; do
   set -- $spec
   $PY -m ergn_rl.evaluate checkpoint="$best" episodes=100 gif=false "$2" \
     label="ergn_lstm@$1" out_dir="$SWEEP/generalisation/$1" \
@@ -53,7 +55,10 @@ for run in "$SWEEP"/*_s*/; do
   cp "$run/metrics.csv" "$run/config.yaml" "$run/summary.json" "$dst/"
   cp "$run/evaluation/summary.json" "$dst/evaluation_summary.json"
   cp "$run/evaluation/coverage_curve.csv" "$dst/evaluation_coverage_curve.csv"
-  cp "$run/checkpoints/final.pt" "$dst/final.pt"
+  $PY -c "import sys, torch; from ergn_rl.training.checkpoint import save_checkpoint as s; \
+c = torch.load(sys.argv[1], weights_only=True); \
+s(sys.argv[2], {k: c[k] for k in ('config', 'value_net', 'counters')})" \
+    "$run/checkpoints/final.pt" "$dst/policy.pt"   # weights only: no optimizer, no target
 done
 for g in "$SWEEP"/baselines/* "$SWEEP"/generalisation/*; do
   dst=docs/results/evaluations/$(basename "$g"); mkdir -p "$dst"
