@@ -68,3 +68,11 @@ cp "$SWEEP/baselines/random/final_frame.png" docs/results/final_frame_random.png
 cp "$SWEEP/baselines/random/episode.gif" docs/results/episode_random.gif
 cp "$best/evaluation/final_frame.png" docs/results/final_frame_ergn_lstm.png
 cp "$best/evaluation/episode.gif" docs/results/episode_ergn_lstm.gif
+bestall=$($PY - "$SWEEP" <<'PYEOF'
+import json, pathlib, sys
+runs = sorted(pathlib.Path(sys.argv[1]).glob("*_s*/evaluation/summary.json"))
+print(max(runs, key=lambda p: json.loads(p.read_text())["coverage_final_mean"]).parent.parent)
+PYEOF
+)
+cp "$bestall/evaluation/final_frame.png" docs/results/final_frame_best.png
+cp "$bestall/evaluation/episode.gif" docs/results/episode_best.gif
