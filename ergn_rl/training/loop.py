@@ -175,7 +175,7 @@ def train(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = No
             "counters": asdict(counters), "rng": rng_state()})
 
     # --- the loop --------------------------------------------------------------------------
-    start = time.perf_counter()
+    start, start_frames = time.perf_counter(), counters.frames
     collect_s = update_s = 0.0
     t_mark = time.perf_counter()
     last_loss = float("nan")
@@ -190,7 +190,8 @@ def train(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = No
             counters.episodes += stats.pop("episodes_done")
 
             t_up = time.perf_counter()
-            losses, q_values = [], batch.get(("agents", "chosen_action_value")).mean().item()
+            q_mean = batch.get(("agents", "chosen_action_value")).mean().item()  # acting time
+            losses = []
             if counters.frames >= train_cfg.init_random_frames and \
                     len(buffer) >= train_cfg.batch_size:
                 for _ in range(int(train_cfg.updates_per_batch)):
@@ -218,9 +219,8 @@ def train(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = No
 
             elapsed = time.perf_counter() - start
             row = {**asdict(counters), **stats, "epsilon": float(egreedy.eps),
-                   "loss": last_loss, "q_mean": q_values,
-                   "fps": (counters.frames - (ckpt["counters"]["frames"] if ckpt else 0))
-                   / max(elapsed, 1e-9),
+                   "loss": last_loss, "q_mean": q_mean,
+                   "fps": (counters.frames - start_frames) / max(elapsed, 1e-9),
                    "collect_s": collect_s, "update_s": update_s, "elapsed_s": elapsed}
             if counters.iteration % train_cfg.log_every == 0 or stop.requested:
                 metrics_csv.write(row)
