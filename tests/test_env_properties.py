@@ -194,6 +194,23 @@ def given_state(cfg, batch, draw):
             torch.tensor(energy, dtype=torch.int64).view(batch, n))
 
 
+def reference_worlds(cfg: dict, td) -> list:
+    """One :class:`RefWorld` per world of ``td``, started from its positions and energies."""
+    return [RefWorld(cfg, td["agents", "position"][w].tolist(),
+                     td["agents", "energy"][w].tolist()) for w in range(td.batch_size[0])]
+
+
+def step_against_reference(env, td, refs: list, actions) -> None:
+    """Step ``env`` and every reference world with each ``[B, N]`` action tensor of
+    ``actions``, checking every emitted value of every world after each step."""
+    for act in actions:
+        td["agents", "action"] = act
+        stepped = env.step(td)
+        for w, ref in enumerate(refs):
+            check_world(stepped["next"], ref, reward=ref.step(act[w].tolist()), world=w)
+        td = env.step_mdp(stepped)
+
+
 @SETTINGS
 @given(cfg=configs(), data=st.data())
 def test_matches_reference(cfg, data):
@@ -207,20 +224,14 @@ def test_matches_reference(cfg, data):
                                   batch_size=[batch]), set_state=True)
     else:
         td = env.reset()
-    refs = [RefWorld(cfg, td["agents", "position"][w].tolist(),
-                     td["agents", "energy"][w].tolist()) for w in range(batch)]
+    refs = reference_worlds(cfg, td)
     for w in range(batch):
         check_world(td, refs[w], world=w)
     steps = data.draw(st.integers(1, 14))
-    for _ in range(steps):
-        actions = torch.tensor(data.draw(st.lists(st.integers(0, 4), min_size=batch * cfg["uavs"],
-                                                  max_size=batch * cfg["uavs"])))
-        td["agents", "action"] = actions.view(batch, cfg["uavs"])
-        stepped = env.step(td)
-        for w in range(batch):
-            r = refs[w].step(actions.view(batch, -1)[w].tolist())
-            check_world(stepped["next"], refs[w], reward=r, world=w)
-        td = env.step_mdp(stepped)
+    n = batch * cfg["uavs"]
+    actions = (torch.tensor(data.draw(st.lists(st.integers(0, 4), min_size=n, max_size=n)))
+               .view(batch, cfg["uavs"]) for _ in range(steps))
+    step_against_reference(env, td, refs, actions)
 
 
 @SETTINGS
@@ -284,16 +295,10 @@ def test_crowded_episodes_with_many_rescues_match_reference(rescue_range):
                sense_radius=2)
     env = UAVExplorationEnv(**cfg, batch_size=[4], seed=5)
     td = env.reset()
-    refs = [RefWorld(cfg, td["agents", "position"][w].tolist(), td["agents", "energy"][w].tolist())
-            for w in range(4)]
+    refs = reference_worlds(cfg, td)
     gen = torch.Generator().manual_seed(0)
-    for _ in range(40):
-        act = torch.randint(0, 5, (4, 12), generator=gen)
-        td["agents", "action"] = act
-        stepped = env.step(td)
-        for w in range(4):
-            check_world(stepped["next"], refs[w], reward=refs[w].step(act[w].tolist()), world=w)
-        td = env.step_mdp(stepped)
+    step_against_reference(env, td, refs,
+                           (torch.randint(0, 5, (4, 12), generator=gen) for _ in range(40)))
     assert sum(r.repaired for r in refs) > 0  # range 0 still rescues on the same cell
 
 
@@ -305,16 +310,10 @@ def test_large_explore_squares_use_the_int32_mirror_and_match_reference():
     env = UAVExplorationEnv(**cfg, batch_size=[3], seed=2)
     assert env._s.work is not env._s.map
     td = env.reset()
-    refs = [RefWorld(cfg, td["agents", "position"][w].tolist(), td["agents", "energy"][w].tolist())
-            for w in range(3)]
+    refs = reference_worlds(cfg, td)
     gen = torch.Generator().manual_seed(1)
-    for _ in range(30):
-        act = torch.randint(0, 5, (3, 6), generator=gen)
-        td["agents", "action"] = act
-        stepped = env.step(td)
-        for w in range(3):
-            check_world(stepped["next"], refs[w], reward=refs[w].step(act[w].tolist()), world=w)
-        td = env.step_mdp(stepped)
+    step_against_reference(env, td, refs,
+                           (torch.randint(0, 5, (3, 6), generator=gen) for _ in range(30)))
 
 
 @pytest.mark.parametrize("explore_radius", [0, 1])
