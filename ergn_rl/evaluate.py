@@ -30,9 +30,8 @@ def load_policy(cfg: DictConfig, overrides: list[str], device):
     if cfg.checkpoint:
         ckpt = load_checkpoint(cfg.checkpoint, map_location=device)
         train_cfg = config_of(ckpt)
-        env_cfg = apply_cli_overrides(train_cfg, cfg, overrides,
-                                      skip=("checkpoint", "episodes", "seed", "device", "gif",
-                                            "gif_every", "label", "out_dir", "algo")).env
+        env_overrides = [o for o in overrides if o.lstrip("+~").startswith("env.")]
+        env_cfg = apply_cli_overrides(train_cfg, cfg, env_overrides).env
         scenario = B.env_kwargs(env_cfg)
         probe = B.make_env(scenario, 1, device)
         trained_dim = UAVExplorationEnv.observation_dim(**B.env_kwargs(train_cfg.env))
