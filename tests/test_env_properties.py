@@ -127,12 +127,16 @@ class RefWorld:
                 for dy in range(-v, v + 1):
                     c = (x + dx, y + dy)
                     o.append(float(self.explored[c]) if self.on_map(*c) else -1.0)
-            nb = [0.0] * 18
+            nb = [0.0] * 34
+            far = [(sx, sy) for sx in (-1, 0, 1) for sy in (-1, 0, 1) if (sx, sy) != (0, 0)]
             for j in range(n):
                 if adj[i, j]:
-                    sx = int(np.sign(self.pos[j][0] - x)) + 1
-                    sy = int(np.sign(self.pos[j][1] - y)) + 1
-                    nb[(0 if self.energy[j] > 0 else 9) + sx * 3 + sy] += 1.0 / n
+                    dx, dy = self.pos[j][0] - x, self.pos[j][1] - y
+                    if abs(dx) <= 1 and abs(dy) <= 1:  # near: the exact offset
+                        k = (dx + 1) * 3 + (dy + 1)
+                    else:  # far: the direction
+                        k = 9 + far.index((int(np.sign(dx)), int(np.sign(dy))))
+                    nb[(0 if self.energy[j] > 0 else 17) + k] += 1.0 / n
             o += nb
             rects = [(x - r, x + r, y + 1, y + r), (x - r, x + r, y - r, y - 1),
                      (x - r, x - 1, y - r, y + r), (x + 1, x + r, y - r, y + r)]

@@ -267,25 +267,27 @@ def test_reset_ignores_given_state_with_set_state_false():
 
 def test_observation_by_hand():
     env, td = make([[5, 29], [5, 27], [6, 28], [9, 29]], [40, 0, 10, 20], size=30)
-    assert env.obs_dim == 43 == UAVExplorationEnv.observation_dim(size=30, view_radius=1)
+    assert env.obs_dim == 59 == UAVExplorationEnv.observation_dim(size=30, view_radius=1)
     o = td["agents", "observation"][0].tolist()
     assert o[0] == pytest.approx(1.0) and o[1] == 1.0  # energy 40 / max(40, 20), healthy
     assert o[2:7] == [0, 0, 1, 0, 1]  # x = 5
     assert o[7:12] == [1, 1, 1, 0, 1]  # y = 29
     # patch (dx, dy) for dx, dy in -1..1: y = 30 is off the map
     assert o[12:21] == [0, 0, -1, 0, 1, -1, 1, 0, -1]  # (6, 28) holds UAV 2: explored
-    healthy, faulty = o[21:30], o[30:39]
-    # UAV 2 at (+1, -1) -> bucket (1+1)*3 + (-1+1) = 6; UAV 3 at (+4, 0), distance exactly 4 -> 7
-    assert healthy == pytest.approx([0] * 6 + [0.25, 0.25, 0])
-    assert faulty == pytest.approx([0, 0, 0, 0.25, 0, 0, 0, 0, 0])  # UAV 1 at (0, -2)
+    healthy, faulty = o[21:38], o[38:55]
+    # UAV 2 at (+1, -1) is near: offset bucket (1+1)*3 + (-1+1) = 6; UAV 3 at (+4, 0), distance
+    # exactly 4, is far: direction (1, 0) is far bucket 6 -> 9 + 6 = 15
+    assert healthy == pytest.approx([0] * 6 + [0.25] + [0] * 8 + [0.25, 0])
+    # UAV 1 at (0, -2) is faulty and far: direction (0, -1) is far bucket 3 -> 12
+    assert faulty == pytest.approx([0] * 12 + [0.25] + [0] * 4)
     # frontier: north is off the map; south x 0..10, y 24..28 = 55 cells, of which (5, 27) and
     # (6, 28) are explored
-    assert o[39] == 0.0
-    assert o[40] == pytest.approx(53 / 55)
-    assert o[41] == pytest.approx(1.0)  # west: x 0..4, y 24..29: nothing explored
+    assert o[55] == 0.0
+    assert o[56] == pytest.approx(53 / 55)
+    assert o[57] == pytest.approx(1.0)  # west: x 0..4, y 24..29: nothing explored
     # east: x 6..10, y 24..29 = 30 cells; (6, 28) and (9, 29) explored
-    assert o[42] == pytest.approx(28 / 30)
+    assert o[58] == pytest.approx(28 / 30)
     assert env.observation_layout == [("energy", 0, 1), ("status", 1, 2), ("x_bits", 2, 7),
                                       ("y_bits", 7, 12), ("patch", 12, 21),
-                                      ("healthy_neighbours", 21, 30),
-                                      ("faulty_neighbours", 30, 39), ("frontier", 39, 43)]
+                                      ("healthy_neighbours", 21, 38),
+                                      ("faulty_neighbours", 38, 55), ("frontier", 55, 59)]

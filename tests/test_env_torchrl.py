@@ -57,10 +57,10 @@ def test_spec_structure():
     assert env.reward_keys == [("agents", "reward")]
     single = UAVExplorationEnv(uavs=3)
     assert single.full_action_spec["agents"].shape == (3,)
-    assert env.n_agents == 10 and env.obs_dim == 43
-    assert UAVExplorationEnv.observation_dim(size=30, view_radius=1) == 43
-    assert UAVExplorationEnv.observation_dim(size=5, view_radius=2, uavs=3) == 2 + 6 + 25 + 22
-    assert UAVExplorationEnv(size=5, view_radius=2).obs_dim == 2 + 6 + 25 + 22
+    assert env.n_agents == 10 and env.obs_dim == 59
+    assert UAVExplorationEnv.observation_dim(size=30, view_radius=1) == 59
+    assert UAVExplorationEnv.observation_dim(size=5, view_radius=2, uavs=3) == 2 + 6 + 25 + 34 + 4
+    assert UAVExplorationEnv(size=5, view_radius=2).obs_dim == 2 + 6 + 25 + 34 + 4
 
 
 def test_batch_size_forms():

@@ -89,10 +89,10 @@ def position_bits(size: int) -> int:
 
 
 def observation_dim(size: int = 30, view_radius: int = 1, **_) -> int:
-    """Length of one UAV's observation for this configuration (43 at the defaults)."""
+    """Length of one UAV's observation for this configuration (59 at the defaults)."""
     size = _as_int("size", size, low=1)
     view_radius = _as_int("view_radius", view_radius, low=0)
-    return 2 + 2 * position_bits(size) + (2 * view_radius + 1) ** 2 + 9 + 9 + 4
+    return 2 + 2 * position_bits(size) + (2 * view_radius + 1) ** 2 + 2 * 17 + 4
 
 
 @dataclass(frozen=True)

@@ -13,9 +13,13 @@ y bits          b (5)                   y in binary, most significant bit first,
 patch           (2v+1)^2 (9)            explored map around the UAV at offset ``(dx, dy)``,
                                         index ``(dx+v)*(2v+1) + (dy+v)``: 1 explored,
                                         0 unexplored, -1 off the map
-healthy nbrs    9                       healthy *other* UAVs within ``comm_range``, counted at
-                                        ``(sign(dx)+1)*3 + (sign(dy)+1)``, divided by N
-faulty nbrs     9                       the same for faulty other UAVs
+healthy nbrs    17                      healthy *other* UAVs within ``comm_range``, divided by N:
+                                        9 *near* counts at the exact offset ``(dx+1)*3 + (dy+1)``
+                                        when ``max(|dx|, |dy|) <= 1`` (4 = same cell: the cells
+                                        a rescue can reach are 1, 3, 4, 5, 7), then 8 *far*
+                                        counts by direction ``(sign(dx), sign(dy))`` for the
+                                        others, in the order of ``FAR_DIRECTIONS``
+faulty nbrs     17                      the same for faulty other UAVs
 frontier        4                       fraction of unexplored cells in 4 rectangles of reach R,
                                         clipped to the map (0 when empty): north ``x-R..x+R,
                                         y+1..y+R``; south ``x-R..x+R, y-R..y-1``; west
@@ -38,9 +42,13 @@ from .config import EnvConfig, position_bits
 
 __all__ = ["ObservationTables", "ObservationBuilder", "sat_from_explored", "observation_layout"]
 
-N_BUCKETS = 18  # 9 directions x {healthy, faulty}
-NOT_NEIGHBOUR = 18  # pair code of non-neighbours (and of a UAV with itself)
-RESCUER = 32  # pair-code bit: j is healthy (after spending) and within rescue_range of i
+NEAR = 9  # exact offsets with max(|dx|, |dy|) <= 1
+#: (sign(dx), sign(dy)) of the 8 far buckets, in order (SW, W, NW, S, N, SE, E, NE)
+FAR_DIRECTIONS = [(sx, sy) for sx in (-1, 0, 1) for sy in (-1, 0, 1) if (sx, sy) != (0, 0)]
+PER_STATUS = NEAR + len(FAR_DIRECTIONS)  # 17 buckets per status
+N_BUCKETS = 2 * PER_STATUS  # 34: {healthy, faulty} x 17
+NOT_NEIGHBOUR = N_BUCKETS  # pair code of non-neighbours (and of a UAV with itself)
+RESCUER = 64  # pair-code bit: j is healthy (after spending) and within rescue_range of i
 
 
 def observation_layout(cfg: EnvConfig) -> list[tuple[str, int, int]]:
@@ -48,7 +56,7 @@ def observation_layout(cfg: EnvConfig) -> list[tuple[str, int, int]]:
     b = position_bits(cfg.size)
     p = (2 * cfg.view_radius + 1) ** 2
     parts = [("energy", 1), ("status", 1), ("x_bits", b), ("y_bits", b), ("patch", p),
-             ("healthy_neighbours", 9), ("faulty_neighbours", 9), ("frontier", 4)]
+             ("healthy_neighbours", PER_STATUS), ("faulty_neighbours", PER_STATUS), ("frontier", 4)]
     out, start = [], 0
     for name, n in parts:
         out.append((name, start, start + n))
@@ -144,8 +152,9 @@ class ObservationTables:
 
         # pairwise codes, from a table indexed by the relative position of j seen from i,
         #   rel = (x_j - x_i + L-1) * (2L-1) + (y_j - y_i + L-1)  (+ rel_span when j cannot rescue):
-        # the direction bucket (sign(dx)+1)*3 + (sign(dy)+1) within comm_range, NOT_NEIGHBOUR
-        # beyond it; plus RESCUER when j is within rescue_range and can rescue (first half only)
+        # within comm_range: the near bucket (dx+1)*3 + (dy+1) when max(|dx|, |dy|) <= 1, else
+        # NEAR + the far direction of (sign(dx), sign(dy)); NOT_NEIGHBOUR beyond comm_range; plus
+        # RESCUER when j is within rescue_range and can rescue (first half only)
         span = 2 * size - 1
         self.rel_span = span * span
         self.rel_const = (size - 1) * span + (size - 1)
@@ -153,8 +162,11 @@ class ObservationTables:
         rx = torch.arange(span).repeat_interleave(span) - (size - 1)
         ry = torch.arange(span).repeat(span) - (size - 1)
         d2 = rx * rx + ry * ry
-        direction = torch.where(d2 <= cfg.comm_d2, (rx.sign() + 1) * 3 + (ry.sign() + 1),
-                                NOT_NEIGHBOUR)
+        sign9 = (rx.sign() + 1) * 3 + (ry.sign() + 1)  # 0..8, 4 = same cell
+        far = NEAR + sign9 - (sign9 > 4).long()  # the 8 non-zero directions -> NEAR..NEAR+7
+        near_cell = (rx.abs() <= 1) & (ry.abs() <= 1)
+        direction = torch.where(near_cell, (rx + 1) * 3 + (ry + 1), far)
+        direction = torch.where(d2 <= cfg.comm_d2, direction, NOT_NEIGHBOUR)
         near = d2 <= cfg.rescue_d2
         self.pair_code = torch.cat([direction + RESCUER * near, direction]).to(torch.uint8)
         self.pair_code = self.pair_code.to(device)
@@ -185,7 +197,7 @@ class ObservationBuilder:
 
     def pair_codes(self, u: torch.Tensor, rescuer: torch.Tensor | None) -> torch.Tensor:
         """Pair codes ``[W*N*N]`` uint8 (row i, column j) for UAVs with relative-position keys
-        ``u`` (int32 ``[W, N]``): direction bucket 0..8 or NOT_NEIGHBOUR, plus RESCUER where j is
+        ``u`` (int32 ``[W, N]``): neighbour bucket 0..16 or NOT_NEIGHBOUR, plus RESCUER where j is
         a ``rescuer`` (``[W*N]`` bool, None: nobody) within rescue_range. Diagonal: NOT_NEIGHBOUR.
         """
         t, W, N = self.t, self.W, self.N
@@ -199,19 +211,19 @@ class ObservationBuilder:
         return code
 
     def buckets(self, code: torch.Tensor, status: torch.Tensor) -> torch.Tensor:
-        """Neighbour buckets ``[W*N*N]`` uint8 from pair codes: direction + 9 when j is faulty
-        (0..17), NOT_NEIGHBOUR for non-neighbours (a fresh tensor)."""
+        """Neighbour buckets ``[W*N*N]`` uint8 from pair codes: bucket + 17 when j is faulty
+        (0..33), NOT_NEIGHBOUR for non-neighbours (a fresh tensor)."""
         W, N = self.W, self.N
         b = code & (RESCUER - 1)
-        faulty9 = (~status).view(W, 1, N).to(torch.uint8).mul_(9)
-        b.view(W, N, N).add_(faulty9)
-        return b.clamp_max_(NOT_NEIGHBOUR)  # 18 + 9 -> 18
+        faulty = (~status).view(W, 1, N).to(torch.uint8).mul_(PER_STATUS)
+        b.view(W, N, N).add_(faulty)
+        return b.clamp_max_(NOT_NEIGHBOUR)  # 34 + 17 -> 34
 
     def build(self, cell, energy, status, bucket, cell_map, sat):
         """The observation ``[W*N, D]`` float32 (a fresh tensor).
 
         ``cell`` / ``energy`` / ``status``: flat ``[W*N]``; ``bucket``: ``[W*N*N]`` uint8
-        neighbour buckets (0..17, NOT_NEIGHBOUR otherwise); ``cell_map``: ``[W, L*L+1]`` int8;
+        neighbour buckets (0..33, NOT_NEIGHBOUR otherwise); ``cell_map``: ``[W, L*L+1]`` int8;
         ``sat``: ``[W, L+1, L+1]`` summed-area tables (unused when sense_radius is 0).
         """
         t, W, N, m, p = self.t, self.W, self.N, cell.shape[0], self.p

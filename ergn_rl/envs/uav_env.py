@@ -63,11 +63,11 @@ class UAVExplorationEnv(EnvBase):
     ``"coverage"``, ``"repaired"``, ``"faults"`` int64 ``[*B, 1]``. Input: ``("agents",
     "action")`` int64 ``[*B, N]`` in ``0..4`` (a one-hot ``[*B, N, 5]`` is accepted too).
 
-    Observation layout (float32, per UAV; 43 values at the defaults): energy / max(energy_init[1],
+    Observation layout (float32, per UAV; 59 values at the defaults): energy / max(energy_init[1],
     rescue_energy) (1); status 0/1 (1); x in binary, MSB first (ceil(log2 L), 5); y likewise (5);
     explored patch of radius ``view_radius`` (1 explored, 0 unexplored, -1 off-map; 9); healthy
-    other UAVs within comm_range counted by (sign dx, sign dy) in a 3x3 grid, / N (9); the same
-    for faulty ones (9); fraction of unexplored cells in the north/south/west/east rectangles of
+    other UAVs within comm_range, / N: at their exact offset when at most one cell away in x and
+    y (9), else by direction (sign dx, sign dy) (8); the same for faulty ones (17); fraction of unexplored cells in the north/south/west/east rectangles of
     reach ``sense_radius`` (4). See :mod:`ergn_rl.envs.observation`.
 
     Reset: ``reset(td, set_state=True)`` starts from ``("agents", "position")`` and/or
