@@ -21,6 +21,8 @@ train:
   storage: tensor          # tensor (RAM) | memmap (disk-backed, LazyMemmapStorage)
   sampler: uniform         # uniform | prioritized (needs torchrl's C++ extension; see docs)
   batch_size: 128          # world-steps per gradient step
+  seq_len: 1               # ergn_lstm: train on runs of this many consecutive steps (the LSTM unrolls
+                           # from the stored state at each run's start); 1 = single transitions
   updates_per_batch: 20    # gradient steps per collector batch (20 x 128 / 1600: each frame replayed 1.6 times)
   gamma: 0.99              # discount
   lr: 3.0e-4               # Adam learning rate

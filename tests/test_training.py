@@ -10,6 +10,7 @@ import torch
 from omegaconf import OmegaConf
 from tensordict import TensorDict
 
+from ergn_rl.modules import AgentLSTM
 from ergn_rl.training import builders as B
 from ergn_rl.training.agent_done import AgentDone
 from ergn_rl.training.checkpoint import load_checkpoint, save_checkpoint
@@ -152,6 +153,78 @@ def test_lstm_loss_time_q_equals_acting_time_q(tiny):
     assert torch.isfinite(loss)
     h = rollout["agents", "recurrent_state_h"]
     assert h[:, 0].abs().sum() == 0 and h[:, 5].abs().sum() > 0  # zero at reset, then advances
+
+
+def test_lstm_sequence_training_replays_slices_with_acting_time_q(tiny):
+    """With ``train.seq_len``, the buffer hands out runs of consecutive steps of one episode and
+    the LSTM unrolls along them from the stored state at each run's start: with unchanged
+    weights that reproduces, at every step of every run, the Q-values the policy acted with."""
+    seq_len = 4
+    cfg = compose([*tiny, "algo=ergn_lstm", f"train.seq_len={seq_len}"])
+    torch.manual_seed(0)
+    scenario = {**B.env_kwargs(cfg.env), "max_steps": 10}  # episodes end inside the rollout
+    probe = B.make_env(scenario, 1)
+    value_net = B.make_value_net_from_cfg(cfg.algo, probe.base_env.obs_dim, "cpu")
+    assert B.sequence_len(cfg.train, value_net) == seq_len
+    B.use_sequence_training(value_net)
+    primers = tuple(B.value_net_primers(value_net, probe.base_env.n_agents))
+    env = B.make_env(scenario, 4, "cpu", 0, primers)
+    actor = B.make_qvalue_actor(value_net, env.full_action_spec_unbatched)
+    collector = B.Collector(env, actor, frames_per_batch=4 * 25, total_frames=4 * 25,
+                            postproc=AgentDone(1.0))
+    batch = next(iter(collector))  # [4, 25]
+    collector.shutdown()
+    buffer = B.make_replay_buffer(cfg.train, seq_len=seq_len)
+    buffer.extend(batch.select(*B.transition_keys(value_net, sequences=True)).reshape(-1))
+    sample = buffer.sample().reshape(-1, seq_len)
+    assert sample.shape == (cfg.train.batch_size // seq_len, seq_len)
+    traj = sample["collector", "traj_ids"]
+    assert (traj == traj[:, :1]).all()  # a run never spans two episodes
+    assert not sample["is_init"][:, 1:].any()
+    # the acting-time Q of each sampled step, found by its (trajectory, step in episode)
+    acted = {}
+    for w in range(4):
+        for t in range(25):
+            key = (int(batch["collector", "traj_ids"][w, t]),
+                   batch["agents", "observation"][w, t].sum().item())
+            acted[key] = batch["agents", "action_value"][w, t]
+    from torchrl.modules import set_recurrent_mode
+
+    with set_recurrent_mode(True), torch.no_grad():
+        replayed = value_net(sample.clone())["agents", "action_value"]
+    hidden = sample["agents", "recurrent_state_h"]
+    assert hidden[:, 1:].abs().sum() > 0  # stored states exist but only the first is read
+    for i in range(sample.shape[0]):
+        for t in range(seq_len):
+            key = (int(traj[i, t]), sample["agents", "observation"][i, t].sum().item())
+            torch.testing.assert_close(replayed[i, t], acted[key])
+    # the step mode (one transition from its own stored state) gives the same numbers
+    step = value_net(sample.clone())["agents", "action_value"]
+    torch.testing.assert_close(step, replayed)
+    loss_module, _ = B.make_loss(actor, cfg.train)
+    loss = loss_module(sample)["loss"]
+    assert torch.isfinite(loss)
+    loss.backward()
+    lstm = next(m for m in value_net.modules() if isinstance(m, AgentLSTM))
+    assert lstm.lstm.weight_hh_l0.grad.abs().sum() > 0  # gradients flow through time
+
+
+@pytest.mark.parametrize("override,message", [
+    (["train.seq_len=5"], "divisor of train.batch_size"),
+    (["train.seq_len=64", "train.batch_size=128"], r"in \[1, 50\].*steps per world"),
+    (["train.seq_len=0"], "integer >= 1"),
+])
+def test_bad_seq_len_is_refused(tiny, override, message):
+    from ergn_rl.training.config import validate_config
+
+    with pytest.raises(ValueError, match=message):
+        validate_config(compose([*tiny, "algo=ergn_lstm", *override]))
+
+
+def test_seq_len_is_ignored_by_variants_without_memory(tiny):
+    cfg = compose([*tiny, "algo=ergn", "train.seq_len=4"])
+    net = B.make_value_net_from_cfg(cfg.algo, 30, "cpu")
+    assert B.sequence_len(cfg.train, net) == 1
 
 
 def test_resume_rejects_a_model_change(tiny, tmp_path):

@@ -67,8 +67,9 @@ class UAVExplorationEnv(EnvBase):
     rescue_energy) (1); status 0/1 (1); x in binary, MSB first (ceil(log2 L), 5); y likewise (5);
     explored patch of radius ``view_radius`` (1 explored, 0 unexplored, -1 off-map; 9); healthy
     other UAVs within comm_range, / N: at their exact offset when at most one cell away in x and
-    y (9), else by direction (sign dx, sign dy) (8); the same for faulty ones (17); fraction of unexplored cells in the north/south/west/east rectangles of
-    reach ``sense_radius`` (4). See :mod:`ergn_rl.envs.observation`.
+    y (9), else by direction (sign dx, sign dy) (8); the same for faulty ones (17); fraction
+    of unexplored cells in the north/south/west/east rectangles of reach ``sense_radius`` (4).
+    See :mod:`ergn_rl.envs.observation`.
 
     Reset: ``reset(td, set_state=True)`` starts from ``("agents", "position")`` and/or
     ``("agents", "energy")`` in ``td`` (declared in ``state_spec``); TorchRL's ``"_reset"`` mask

@@ -44,9 +44,10 @@ class AgentLSTM(TensorDictModuleBase):
     (``[B]``, ``[B, T]``, ...). With ``step_mode=False`` the module follows TorchRL's recurrent
     mode:
     under ``set_recurrent_mode(True)`` an input with batch ``[*B, T, N]`` is read as sequences along
-    ``T`` (transposed to ``[*B, N, T]`` for ``LSTMModule``, resets at ``is_init`` included) for
-    sequence training with a ``SliceSampler``; in that mode only the state after the last step is
-    meaningful in the ``("next", ...)`` outputs (TorchRL's convention).
+    ``T`` for sequence training with a ``SliceSampler``: the LSTM unrolls from the stored state of
+    the first step (zeroed wherever ``is_init`` is set), and every output, ``("next", ...)`` states
+    included, holds its step's value (TorchRL's own recurrent mode keeps only the last state,
+    which would break the ``concat_cell`` feature).
 
     The wrapped ``LSTMModule`` is deliberately not a registered submodule (its ``nn.LSTM`` is, so
     parameters, ``state_dict``, ``.to()`` and functional calls all see it): TorchRL's primer
@@ -173,22 +174,53 @@ class AgentLSTM(TensorDictModuleBase):
             sub.set("c", c)
         sequence = not self.step_mode and bool(_recurrent_mode()) and len(batch) >= 2
         if sequence:
-            # [*B, T, N] -> [*B, N, T]: LSTMModule reads the last batch dim as time
-            sub = sub.transpose(-1, -2).contiguous()
-            self._lstm_module(sub)
-            sub = sub.transpose(-1, -2)
+            y, h1, c1 = self._unroll(x, h, c, sub.get("is_init"))
         else:
             with set_recurrent_mode(False):
                 self._lstm_module(sub)
-        y = sub.get("y")
-        h1 = sub.get(("next", "h"))
-        c1 = sub.get(("next", "c"))
+            y = sub.get("y")
+            h1 = sub.get(("next", "h"))
+            c1 = sub.get(("next", "c"))
         if self.concat_cell:
             y = torch.cat([y, c1[..., -1, :]], dim=-1)
         tensordict.set(self.out_keys[0], y)
         self._set_next(tensordict, self.out_keys[1], h1)
         self._set_next(tensordict, self.out_keys[2], c1)
         return tensordict
+
+    def _unroll(self, x, h, c, is_init):
+        """Sequence mode: ``x`` ``[*B, T, N, F]`` -> ``(y, h, c)`` at every step, each
+        ``[*B, T, N, ...]``. The state starts from the stored one at ``t = 0`` (zeros when
+        absent) and is zeroed wherever ``is_init`` is set, as in step mode; unlike TorchRL's
+        recurrent mode, ``C_t`` (and ``H_t``) are returned for every step, which the
+        ``concat_cell`` feature needs."""
+        *lead, steps, n, _ = x.shape
+        layers, hid = self.num_layers, self.hidden_size
+
+        def seq_first(t):  # [*B, T, N, ...] -> [T, M, ...] with M = prod(B) * N
+            t = t.movedim(len(lead), 0)
+            return t.reshape(steps, -1, *t.shape[len(lead) + 2:])
+
+        xs, resets = seq_first(x), seq_first(is_init).reshape(steps, -1)
+        m = xs.shape[1]
+        if h is None:
+            state = [x.new_zeros(layers, m, hid), x.new_zeros(layers, m, hid)]
+        else:  # stored [*B, T, N, L, H]: the first step's, as [L, M, H]
+            state = [seq_first(s)[0].transpose(0, 1) for s in (h, c)]
+        ys, hs, cs = [], [], []
+        for t in range(steps):
+            keep = (~resets[t]).to(x.dtype)[None, :, None]
+            out, (hn, cn) = self.lstm(xs[t].unsqueeze(1), (state[0] * keep, state[1] * keep))
+            state = [hn, cn]
+            ys.append(out[:, 0])
+            hs.append(hn.transpose(0, 1))
+            cs.append(cn.transpose(0, 1))
+
+        def back(seq):  # list of T x [M, ...] -> [*B, T, N, ...]
+            t = torch.stack(seq, 0).reshape(steps, *lead, n, *seq[0].shape[1:])
+            return t.movedim(0, len(lead))
+
+        return back(ys), back(hs), back(cs)
 
     @staticmethod
     def _set_next(tensordict: TensorDictBase, key: tuple[str, ...], value: torch.Tensor) -> None:

@@ -11,17 +11,19 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict.nn import TensorDictSequential
 from torchrl.collectors import Collector, MultiSyncCollector
 from torchrl.data import LazyMemmapStorage, LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.data.replay_buffers import RandomSampler
+from torchrl.data.replay_buffers import RandomSampler, SliceSampler
 from torchrl.envs import Compose, InitTracker, RewardSum, TransformedEnv
 from torchrl.modules import EGreedyModule
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 
 from ergn_rl.envs import UAVExplorationEnv
+from ergn_rl.modules import AgentLSTM
 from ergn_rl.policies import make_qvalue_actor, make_value_network, value_net_primers
 from ergn_rl.training.agent_done import AgentDone
 
 ACTION_KEY = ("agents", "action")
 EPISODE_RETURN_KEY = ("agents", "episode_reward")
+TRAJ_KEY = ("collector", "traj_ids")
 
 
 def env_kwargs(env_cfg: DictConfig | dict) -> dict:
@@ -99,14 +101,41 @@ def make_loss(actor, train: DictConfig) -> tuple[DQNLoss, SoftUpdate | HardUpdat
     return loss, updater
 
 
-def make_replay_buffer(train: DictConfig, scratch_dir: Path | None = None):
-    """``TensorDictReplayBuffer`` over world-steps (each row holds all N agents)."""
+def is_recurrent(value_net) -> bool:
+    return any(isinstance(m, AgentLSTM) for m in value_net.modules())
+
+
+def sequence_len(train: DictConfig, value_net) -> int:
+    """Steps per training sequence: ``train.seq_len`` for a recurrent net, else 1."""
+    return int(train.seq_len) if is_recurrent(value_net) else 1
+
+
+def use_sequence_training(value_net) -> None:
+    """Let every ``AgentLSTM`` of ``value_net`` read ``[*B, T, N]`` inputs as sequences when
+    TorchRL's recurrent mode is on (as it is in every loss forward). Acting is unchanged: the
+    collector runs outside recurrent mode, so each call is still one step."""
+    for m in value_net.modules():
+        if isinstance(m, AgentLSTM):
+            m.step_mode = False
+
+
+def make_replay_buffer(train: DictConfig, scratch_dir: Path | None = None, seq_len: int = 1):
+    """``TensorDictReplayBuffer`` over world-steps (each row holds all N agents).
+
+    With ``seq_len > 1`` a ``SliceSampler`` draws ``batch_size / seq_len`` runs of ``seq_len``
+    consecutive steps of one episode (cut where ``("collector", "traj_ids")`` changes, so a run
+    never spans two episodes or two collector batches); the loop reshapes the sample to
+    ``[batch_size / seq_len, seq_len]``. Stored flags are left as they are (``init_key=None``).
+    """
     if train.storage == "memmap":
         storage = LazyMemmapStorage(train.buffer_size,
                                     scratch_dir=str(scratch_dir) if scratch_dir else None)
     else:
         storage = LazyTensorStorage(train.buffer_size)
-    if train.sampler == "prioritized":
+    if seq_len > 1:
+        sampler = SliceSampler(slice_len=seq_len, traj_key=TRAJ_KEY, strict_length=True,
+                               init_key=None, truncated_key=None)
+    elif train.sampler == "prioritized":
         from torchrl.data import PrioritizedSampler
 
         sampler = PrioritizedSampler(train.buffer_size, alpha=0.6, beta=0.4)
@@ -115,14 +144,15 @@ def make_replay_buffer(train: DictConfig, scratch_dir: Path | None = None):
     return TensorDictReplayBuffer(storage=storage, sampler=sampler, batch_size=train.batch_size)
 
 
-def transition_keys(value_net) -> list:
+def transition_keys(value_net, sequences: bool = False) -> list:
     """The keys one stored transition needs: what the value net reads, now and next, plus the
-    action, reward and flags. Everything else (the explored map, positions...) stays out."""
+    action, reward and flags (and the trajectory ids when training on sequences). Everything
+    else (the explored map, positions...) stays out."""
     inputs = [k if isinstance(k, tuple) else (k,) for k in value_net.in_keys]
     nxt = [("next", *k) for k in inputs]
     extra = [ACTION_KEY, ("next", "agents", "train_reward"), ("next", "agents", "done"),
              ("next", "agents", "terminated")]
-    return list(dict.fromkeys(inputs + nxt + extra))
+    return list(dict.fromkeys(inputs + nxt + extra + ([TRAJ_KEY] if sequences else [])))
 
 
 def make_postproc(train: DictConfig) -> AgentDone:
@@ -147,4 +177,5 @@ def make_collector(cfg: DictConfig, env, explore_policy, frames: int, primers: t
 
 __all__ = ["make_env", "make_value_net_from_cfg", "make_exploration", "epsilon_at",
            "make_loss", "make_postproc", "make_replay_buffer", "transition_keys",
+           "is_recurrent", "sequence_len", "use_sequence_training",
            "make_collector", "env_kwargs", "value_net_primers", "make_qvalue_actor"]

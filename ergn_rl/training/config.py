@@ -61,7 +61,7 @@ def validate_train(train: DictConfig) -> None:
         _check(_is_int(v) and v >= minimum, f"train.{field}", f"an integer >= {minimum}", v)
 
     for field in ("total_frames", "frames_per_batch", "buffer_size", "batch_size",
-                  "updates_per_batch", "hard_update_interval", "log_every"):
+                  "updates_per_batch", "hard_update_interval", "log_every", "seq_len"):
         positive_int(field)
     for field in ("init_random_frames", "eps_frames", "checkpoint_every"):
         positive_int(field, 0)
@@ -124,6 +124,24 @@ def validate_env_fields(env: DictConfig) -> None:
            env.get("batch"))
 
 
+def validate_sequences(cfg: DictConfig) -> None:
+    """``train.seq_len > 1`` (recurrent variants): slices must fit the batch, one collector
+    batch of one world (where stored runs are cut) and an episode."""
+    seq_len = cfg.train.seq_len
+    if seq_len == 1 or cfg.algo.get("scripted") or cfg.algo.name != "ergn_lstm":
+        return
+    train = cfg.train
+    _check(train.batch_size % seq_len == 0, "train.seq_len",
+           f"a divisor of train.batch_size={train.batch_size}", seq_len)
+    steps = -(-train.frames_per_batch // cfg.env.batch)  # steps per world per collector batch
+    limit = min(steps, cfg.env.max_steps)
+    _check(seq_len <= limit, "train.seq_len",
+           f"an integer in [1, {limit}] (steps per world in one collector batch = "
+           "train.frames_per_batch / env.batch, and env.max_steps)", seq_len)
+    _check(train.sampler == "uniform", "train.sampler",
+           "uniform when train.seq_len > 1 (slices are drawn uniformly)", train.sampler)
+
+
 def validate_config(cfg: DictConfig) -> None:
     """Validate everything the trainer reads; raises ``ValueError`` naming the field."""
     _check(_is_int(cfg.seed) and cfg.seed >= 0, "seed", "an integer >= 0", cfg.seed)
@@ -133,6 +151,7 @@ def validate_config(cfg: DictConfig) -> None:
     validate_algo(cfg.algo)
     validate_train(cfg.train)
     validate_env_fields(cfg.env)
+    validate_sequences(cfg)
     _check(cfg.collector.kind in ("sync", "multi_sync"), "collector.kind", "sync | multi_sync",
            cfg.collector.kind)
     _check(_is_int(cfg.collector.workers) and cfg.collector.workers >= 1, "collector.workers",

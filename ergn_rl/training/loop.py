@@ -157,8 +157,11 @@ def train(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = No
         if cfg.collector.kind == "sync" else None
     egreedy.eps.fill_(B.epsilon_at(counters.frames, train_cfg))
     collector = B.make_collector(cfg, env, explore_policy, remaining, primers, device)
-    buffer = B.make_replay_buffer(train_cfg, run_dir / "buffer")
-    keys = B.transition_keys(value_net)
+    seq_len = B.sequence_len(train_cfg, value_net)
+    if seq_len > 1:
+        B.use_sequence_training(value_net)
+    buffer = B.make_replay_buffer(train_cfg, run_dir / "buffer", seq_len)
+    keys = B.transition_keys(value_net, sequences=seq_len > 1)
 
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
     metrics_csv = MetricsCSV(run_dir / "metrics.csv")
@@ -196,6 +199,8 @@ def train(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = No
                     len(buffer) >= train_cfg.batch_size:
                 for _ in range(int(train_cfg.updates_per_batch)):
                     sample = buffer.sample().to(device)
+                    if seq_len > 1:  # [n_slices, seq_len]: the LSTM runs along the slices
+                        sample = sample.reshape(-1, seq_len)
                     loss = loss_module(sample)["loss"]
                     if not torch.isfinite(loss):
                         raise NonFiniteLossError(
