@@ -253,6 +253,25 @@ def test_team_reward_and_rescue_bonus_by_hand():
     torch.testing.assert_close(out, torch.tensor([[[2.3], [2.1]], [[0.2], [0.2]]]))
 
 
+def test_global_weight_removes_the_global_term_by_hand():
+    # 4 x 4 map, 10 cells explored after the step, global_scale 2: global term (10 - 16) / 2 = -3
+    td = TensorDict({"repaired": torch.tensor([[0]]),
+                     "next": {"done": torch.zeros(1, 1, dtype=torch.bool),
+                              "terminated": torch.zeros(1, 1, dtype=torch.bool),
+                              "repaired": torch.tensor([[0]]), "coverage": torch.tensor([[10]]),
+                              "agents": TensorDict({"reward": torch.tensor(
+                                  [[[7.0], [-3.0]]])}, [1, 2])}}, [1])
+    full = AgentDone(1.0, cells=16, global_scale=2.0)(td.clone())["next", "agents", "train_reward"]
+    torch.testing.assert_close(full, torch.tensor([[[7.0], [-3.0]]]))  # paper's reward
+    none = AgentDone(1.0, global_weight=0.0, cells=16, global_scale=2.0)(td.clone())
+    torch.testing.assert_close(none["next", "agents", "train_reward"],
+                               torch.tensor([[[10.0], [0.0]]]))  # new cells only
+    half = AgentDone(0.5, global_weight=0.5, cells=16, global_scale=2.0)(td.clone())
+    torch.testing.assert_close(half["next", "agents", "train_reward"],
+                               torch.tensor([[[4.25], [-0.75]]]))
+    assert torch.equal(half["next", "agents", "reward"], td["next", "agents", "reward"])
+
+
 def test_guided_exploration_takes_the_guides_actions_when_eps_is_one():
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 

@@ -5,11 +5,14 @@ under ``("next", "agents", ...)``; the environment emits them once per world (``
 The TD target also reads a *training reward*, derived here from the environment's reward
 (which is logged unchanged):
 
-    train_reward_i = scale * ((1 - team) * r_i + team * mean_j r_j + rescue_bonus * new_repairs)
+    r'_i = r_i - (1 - global_weight) * (explored - L*L) / global_scale
+    train_reward_i = scale * ((1 - team) * r'_i + team * mean_j r'_j + rescue_bonus * new_repairs)
 
 ``team`` mixes each UAV's reward with the swarm's mean (so a rescuer shares the rescued UAV's
 later discoveries) and ``rescue_bonus`` pays every UAV of a world for each repair event in it.
-With ``team=0, rescue_bonus=0`` the target is the paper's per-UAV reward (times ``scale``).
+``global_weight`` scales the paper's global term (eq. 2), the same for every UAV and every
+action: below 1 it shrinks the part of the Q-values that no action changes. With ``team=0,
+rescue_bonus=0, global_weight=1`` the target is the paper's per-UAV reward (times ``scale``).
 
 | reads                                  | writes                                        |
 |----------------------------------------|-----------------------------------------------|
@@ -17,6 +20,7 @@ With ``team=0, rescue_bonus=0`` the target is the paper's per-UAV reward (times 
 | [*B, 1]                                | [*B, N, 1]                                    |
 | ``("next", "agents", "reward")``         | ``("next", "agents", "train_reward")``          |
 | ``"repaired"``, ``("next", "repaired")`` |                                               |
+| ``("next", "coverage")`` (global_weight)|                                               |
 """
 
 from __future__ import annotations
@@ -31,6 +35,9 @@ class AgentDone:
         reward_scale: overall factor of the training reward.
         team: weight in ``[0, 1]`` of the swarm-mean reward in each UAV's training reward.
         rescue_bonus: reward (environment units) given to every UAV per repair event.
+        global_weight: weight of the global term ``(explored - cells) / global_scale``.
+        cells, global_scale: the scenario's ``L*L`` and ``global_scale`` (read when
+            ``global_weight != 1``).
 
     Example:
         >>> from tensordict import TensorDict
@@ -45,8 +52,12 @@ class AgentDone:
     flags = ("done", "terminated")
 
     def __init__(self, reward_scale: float = 1.0, team: float = 0.0,
-                 rescue_bonus: float = 0.0) -> None:
+                 rescue_bonus: float = 0.0, global_weight: float = 1.0, cells: int = 900,
+                 global_scale: float = 100.0) -> None:
         self.reward_scale = float(reward_scale)
+        self.global_weight = float(global_weight)
+        self.cells = int(cells)
+        self.global_scale = float(global_scale)
         self.team = float(team)
         self.rescue_bonus = float(rescue_bonus)
 
@@ -58,6 +69,9 @@ class AgentDone:
             value = nxt.get(flag)  # [*B, 1]
             agents.set(flag, value.unsqueeze(-2).expand(*value.shape[:-1], n_agents, 1))
         reward = agents.get("reward")
+        if self.global_weight != 1.0:
+            glob = (nxt.get("coverage") - self.cells).to(reward.dtype) / self.global_scale
+            reward = reward - (1.0 - self.global_weight) * glob.unsqueeze(-2)
         if self.team:
             reward = (1 - self.team) * reward + self.team * reward.mean(-2, keepdim=True)
         if self.rescue_bonus:

@@ -155,14 +155,16 @@ def transition_keys(value_net, sequences: bool = False) -> list:
     return list(dict.fromkeys(inputs + nxt + extra + ([TRAJ_KEY] if sequences else [])))
 
 
-def make_postproc(train: DictConfig) -> AgentDone:
+def make_postproc(train: DictConfig, env: DictConfig) -> AgentDone:
     """Per-agent done flags and the TD-target reward (see :class:`AgentDone`)."""
-    return AgentDone(train.reward_scale, team=train.team_reward, rescue_bonus=train.rescue_bonus)
+    return AgentDone(train.reward_scale, team=train.team_reward, rescue_bonus=train.rescue_bonus,
+                     global_weight=train.global_weight, cells=int(env.size) ** 2,
+                     global_scale=float(env.global_scale))
 
 
 def make_collector(cfg: DictConfig, env, explore_policy, frames: int, primers: tuple, device):
     """``Collector`` (one env in this process) or ``MultiSyncCollector`` (worker processes)."""
-    postproc = make_postproc(cfg.train)
+    postproc = make_postproc(cfg.train, cfg.env)
     common = dict(frames_per_batch=int(cfg.train.frames_per_batch), total_frames=frames,
                   postproc=postproc, auto_register_policy_transforms=False)
     if cfg.collector.kind == "sync":

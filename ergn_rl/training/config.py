@@ -86,6 +86,8 @@ def validate_train(train: DictConfig) -> None:
            "a number in [0, 1]", train.team_reward)
     _check(_is_num(train.rescue_bonus) and train.rescue_bonus >= 0, "train.rescue_bonus",
            "a number >= 0", train.rescue_bonus)
+    _check(_is_num(train.global_weight) and 0 <= train.global_weight <= 1, "train.global_weight",
+           "a number in [0, 1]", train.global_weight)
     _check(train.explore_policy in ("random", "frontier"), "train.explore_policy",
            "random | frontier", train.explore_policy)
     _check(_is_num(train.explore_uniform) and 0 <= train.explore_uniform <= 1,
