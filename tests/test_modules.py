@@ -344,3 +344,17 @@ def test_docstring_examples(name):
     module = sys.modules[f"ergn_rl.modules.{name}"]  # the package attribute may be a function
     result = doctest.testmod(module, optionflags=doctest.ELLIPSIS)
     assert result.failed == 0 and result.attempted > 0
+
+
+def test_dueling_head_is_value_plus_mean_free_advantage():
+    from ergn_rl.modules import QHeadNet
+
+    torch.manual_seed(0)
+    head = QHeadNet(6, 5, (8,), dueling=True)
+    x = torch.randn(4, 3, 6)
+    q = head(x)
+    raw = head.mlp(x)  # [V, A_0..A_4]
+    assert q.shape == (4, 3, 5)
+    torch.testing.assert_close(q.mean(-1, keepdim=True), raw[..., :1])  # mean Q = V
+    torch.testing.assert_close(q - q.mean(-1, keepdim=True),
+                               raw[..., 1:] - raw[..., 1:].mean(-1, keepdim=True))

@@ -14,7 +14,8 @@ __all__ = ["QHead", "QHeadNet"]
 
 class QHeadNet(nn.Module):
     """Concatenate the inputs on the last dim, then ``Linear-ReLU`` per ``num_cells`` entry and a
-    final ``Linear`` to ``num_actions``."""
+    final ``Linear`` to ``num_actions``. With ``dueling=True`` the final layer writes a state
+    value ``V`` and advantages ``A`` and returns ``V + A - mean(A)`` (Wang et al., 2016)."""
 
     def __init__(
         self,
@@ -22,19 +23,25 @@ class QHeadNet(nn.Module):
         num_actions: int = 5,
         num_cells: Sequence[int] = (128,),
         device: torch.device | str | None = None,
+        dueling: bool = False,
     ):
         super().__init__()
+        self.dueling = dueling
         layers: list[nn.Module] = []
         width = in_features
         for cells in num_cells:
             layers += [nn.Linear(width, cells, device=device), nn.ReLU()]
             width = cells
-        layers.append(nn.Linear(width, num_actions, device=device))
+        layers.append(nn.Linear(width, num_actions + int(dueling), device=device))
         self.mlp = nn.Sequential(*layers)
 
     def forward(self, *features: torch.Tensor) -> torch.Tensor:
         x = features[0] if len(features) == 1 else torch.cat(features, dim=-1)
-        return self.mlp(x)
+        out = self.mlp(x)
+        if not self.dueling:
+            return out
+        value, advantage = out[..., :1], out[..., 1:]
+        return value + advantage - advantage.mean(-1, keepdim=True)
 
 
 class QHead(TensorDictModule):
@@ -50,6 +57,7 @@ class QHead(TensorDictModule):
         in_features: total feature size, ``sum_k F_k``.
         num_actions: 5 in this scenario.
         num_cells: hidden widths of the MLP (``()`` gives a single linear layer).
+        dueling: split the last layer into a state value and mean-free advantages.
 
     Examples:
         >>> import torch
@@ -70,6 +78,7 @@ class QHead(TensorDictModule):
         in_keys: Sequence[NestedKey] = (("agents", "embedding"),),
         out_key: NestedKey = ("agents", "action_value"),
         device: torch.device | str | None = None,
+        dueling: bool = False,
     ):
-        net = QHeadNet(in_features, num_actions, tuple(num_cells), device=device)
+        net = QHeadNet(in_features, num_actions, tuple(num_cells), device=device, dueling=dueling)
         super().__init__(net, in_keys=list(in_keys), out_keys=[out_key])

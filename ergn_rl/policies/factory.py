@@ -95,6 +95,7 @@ def make_value_network(
     lstm_layers: int = 1,
     lstm_position: str = "after_gat",
     skip: bool = True,
+    dueling: bool = False,
     n_agents: int | None = None,
     device: torch.device | str | None = None,
 ) -> TensorDictSequential:
@@ -110,6 +111,7 @@ def make_value_network(
         lstm_hidden, lstm_layers: LSTM size (``ergn_lstm`` only).
         lstm_position: ``"after_gat"`` (default) or ``"before_gat"`` (``ergn_lstm`` only).
         skip: Q head on the concatenation of every stage's output (see module docs).
+        dueling: dueling Q head (state value plus mean-free advantages).
         n_agents: optional; only stored on the LSTM so that TorchRL's ``get_primers_from_module``
             (and the collector's primer check) can build the primer without being told N.
         device: parameter device (``None``: torch's default).
@@ -148,6 +150,8 @@ def make_value_network(
         raise ValueError(f"lstm_position must be one of {LSTM_POSITIONS}, got {lstm_position!r}")
     if not isinstance(skip, bool):
         raise ValueError(f"skip must be a bool, got {skip!r}")
+    if not isinstance(dueling, bool):
+        raise ValueError(f"dueling must be a bool, got {dueling!r}")
     if n_agents is not None:
         _positive_int("n_agents", n_agents)
 
@@ -206,6 +210,7 @@ def make_value_network(
             in_keys=[key for key, _ in head_inputs],
             out_key=ACTION_VALUE,
             device=device,
+            dueling=dueling,
         )
     )
     selected = [ACTION_VALUE]

@@ -53,6 +53,8 @@ def validate_algo(algo: DictConfig) -> None:
            "a list of integers >= 1", q_hidden)
     _check(algo.get("lstm_position") in ("after_gat", "before_gat"), "algo.lstm_position",
            "after_gat | before_gat", algo.get("lstm_position"))
+    _check(isinstance(algo.get("dueling", False), bool), "algo.dueling", "true | false",
+           algo.get("dueling"))
 
 
 def validate_train(train: DictConfig) -> None:
