@@ -358,3 +358,17 @@ def test_dueling_head_is_value_plus_mean_free_advantage():
     torch.testing.assert_close(q.mean(-1, keepdim=True), raw[..., :1])  # mean Q = V
     torch.testing.assert_close(q - q.mean(-1, keepdim=True),
                                raw[..., 1:] - raw[..., 1:].mean(-1, keepdim=True))
+
+
+def test_lstm_squash_cell_writes_tanh_of_the_cell_state():
+    torch.manual_seed(0)
+    raw, squashed = AgentLSTM(6, 8, concat_cell=True), AgentLSTM(6, 8, concat_cell=True,
+                                                                  squash_cell=True)
+    squashed.load_state_dict(raw.state_dict())
+    c = torch.full((2, 4, 1, 8), 30.0)  # a cell state grown over a long episode
+    td = lstm_td((2,), 4, h=torch.zeros(2, 4, 1, 8), c=c, is_init=torch.zeros(2, 1, dtype=bool))
+    a, b = raw(td.clone()), squashed(td.clone())
+    c1 = a["next", "agents", "recurrent_state_c"][..., -1, :]
+    assert c1.abs().max() > 20  # the raw feature leaves the range of H
+    torch.testing.assert_close(a["agents", "memory"][..., :8], b["agents", "memory"][..., :8])
+    torch.testing.assert_close(b["agents", "memory"][..., 8:], torch.tanh(c1))

@@ -9,3 +9,4 @@ dueling: false     # dueling Q head: state value + mean-free advantages (Wang et
 lstm_hidden: 128   # unused by dqn
 lstm_layers: 1     # unused by dqn
 lstm_position: after_gat  # unused by dqn
+lstm_cell: tanh    # unused by dqn

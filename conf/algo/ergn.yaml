@@ -9,3 +9,4 @@ dueling: false     # dueling Q head: state value + mean-free advantages (Wang et
 lstm_hidden: 128   # unused by ergn
 lstm_layers: 1     # unused by ergn
 lstm_position: after_gat  # unused by ergn
+lstm_cell: tanh    # unused by ergn

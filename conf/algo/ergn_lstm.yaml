@@ -9,3 +9,4 @@ dueling: false     # dueling Q head: state value + mean-free advantages (Wang et
 lstm_hidden: 64    # LSTM state width (stored with every transition, so it sets replay memory)
 lstm_layers: 1     # LSTM layers
 lstm_position: after_gat  # after_gat (default) | before_gat (paper Algorithm 1: LSTM, then GAT on concat(H, C))
+lstm_cell: tanh    # memory feature concat(H, tanh(C)); raw = concat(H, C) as in Figure 5 (C is unbounded)

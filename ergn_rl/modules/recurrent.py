@@ -60,6 +60,10 @@ class AgentLSTM(TensorDictModuleBase):
         num_layers: stacked LSTM layers.
         concat_cell: write ``concat(H_t, C_t)`` (last layer) instead of ``H_t``: the paper's
             Figure 5 feature ("the Graph Aggregator concatenates C and H").
+        squash_cell: with ``concat_cell``, write ``tanh(C_t)`` instead of ``C_t``. The cell state
+            is unbounded (it can grow by up to 1 per step, and trained policies do grow some
+            units to 20+ over a 200-step episode), so late in an episode the raw feature leaves
+            the range seen early in training; ``tanh`` keeps it in ``(-1, 1)`` like ``H_t``.
         n_agents: optional number of UAVs, only used by :meth:`make_tensordict_primer` when called
             without argument (TorchRL's ``get_primers_from_module`` does that).
         step_mode: see above.
@@ -90,6 +94,7 @@ class AgentLSTM(TensorDictModuleBase):
         ),
         is_init_key: NestedKey = "is_init",
         concat_cell: bool = False,
+        squash_cell: bool = False,
         n_agents: int | None = None,
         step_mode: bool = True,
         device: torch.device | str | None = None,
@@ -112,6 +117,7 @@ class AgentLSTM(TensorDictModuleBase):
         self.hidden_size = hidden_size
         self.num_layers = num_layers
         self.concat_cell = concat_cell
+        self.squash_cell = squash_cell
         self.n_agents = n_agents
         self.step_mode = step_mode
 
@@ -182,7 +188,8 @@ class AgentLSTM(TensorDictModuleBase):
             h1 = sub.get(("next", "h"))
             c1 = sub.get(("next", "c"))
         if self.concat_cell:
-            y = torch.cat([y, c1[..., -1, :]], dim=-1)
+            cell = c1[..., -1, :]
+            y = torch.cat([y, torch.tanh(cell) if self.squash_cell else cell], dim=-1)
         tensordict.set(self.out_keys[0], y)
         self._set_next(tensordict, self.out_keys[1], h1)
         self._set_next(tensordict, self.out_keys[2], c1)
@@ -241,6 +248,7 @@ class AgentLSTM(TensorDictModuleBase):
     def extra_repr(self) -> str:
         return (
             f"hidden_size={self.hidden_size}, num_layers={self.num_layers}, "
-            f"concat_cell={self.concat_cell}, step_mode={self.step_mode}, "
+            f"concat_cell={self.concat_cell}, squash_cell={self.squash_cell}, "
+            f"step_mode={self.step_mode}, "
             f"in_keys={self.in_keys}, out_keys={self.out_keys}"
         )

@@ -14,7 +14,9 @@ variant        chain
 
 With ``skip=True`` (default) the Q head reads the concatenation of every stage's output (the
 encoder embedding, each attention / MLP layer, the LSTM memory), as DGN does with its layers; with
-``skip=False`` it reads the last stage only. The LSTM stage writes ``concat(H_t, C_t)`` (Figure 5).
+``skip=False`` it reads the last stage only. The LSTM stage writes ``concat(H_t, tanh(C_t))``
+(Figure 5's ``concat(H_t, C_t)`` with the unbounded cell state squashed; ``lstm_cell="raw"``
+keeps it as is).
 
 Every weight is shared by the UAVs, so a network built for one N runs with any other N.
 """
@@ -49,6 +51,7 @@ __all__ = [
 
 VARIANTS = ("dqn", "dgn", "ergn", "ergn_lstm")
 LSTM_POSITIONS = ("after_gat", "before_gat")
+LSTM_CELLS = ("tanh", "raw")
 NUM_ACTIONS = 5
 
 GROUP = "agents"
@@ -94,6 +97,7 @@ def make_value_network(
     lstm_hidden: int = 128,
     lstm_layers: int = 1,
     lstm_position: str = "after_gat",
+    lstm_cell: str = "tanh",
     skip: bool = True,
     dueling: bool = False,
     n_agents: int | None = None,
@@ -110,6 +114,8 @@ def make_value_network(
         q_hidden: hidden widths of the Q-head MLP (may be empty).
         lstm_hidden, lstm_layers: LSTM size (``ergn_lstm`` only).
         lstm_position: ``"after_gat"`` (default) or ``"before_gat"`` (``ergn_lstm`` only).
+        lstm_cell: how the memory feature carries the cell state: ``"tanh"`` (default,
+            ``concat(H_t, tanh(C_t))``) or ``"raw"`` (``concat(H_t, C_t)``, Figure 5 literally).
         skip: Q head on the concatenation of every stage's output (see module docs).
         dueling: dueling Q head (state value plus mean-free advantages).
         n_agents: optional; only stored on the LSTM so that TorchRL's ``get_primers_from_module``
@@ -146,6 +152,8 @@ def make_value_network(
         _positive_int("q_hidden", width)
     _positive_int("lstm_hidden", lstm_hidden)
     _positive_int("lstm_layers", lstm_layers)
+    if lstm_cell not in LSTM_CELLS:
+        raise ValueError(f"lstm_cell must be one of {LSTM_CELLS}, got {lstm_cell!r}")
     if lstm_position not in LSTM_POSITIONS:
         raise ValueError(f"lstm_position must be one of {LSTM_POSITIONS}, got {lstm_position!r}")
     if not isinstance(skip, bool):
@@ -170,6 +178,7 @@ def make_value_network(
             recurrent_state_keys=(RECURRENT_STATE_H, RECURRENT_STATE_C),
             is_init_key=IS_INIT,
             concat_cell=True,
+            squash_cell=lstm_cell == "tanh",
             n_agents=n_agents,
             device=device,
         )

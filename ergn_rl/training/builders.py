@@ -54,7 +54,8 @@ def make_value_net_from_cfg(algo: DictConfig, obs_dim: int, device) -> torch.nn.
         algo.name, obs_dim, hidden=algo.hidden, gat_layers=algo.gat_layers, heads=algo.heads,
         q_hidden=tuple(algo.q_hidden), lstm_hidden=algo.lstm_hidden,
         lstm_layers=algo.lstm_layers, lstm_position=algo.lstm_position,
-        dueling=bool(algo.get("dueling", False)), device=device)
+        lstm_cell=algo.get("lstm_cell", "raw"), dueling=bool(algo.get("dueling", False)),
+        device=device)
 
 
 def make_exploration(actor, action_spec, train: DictConfig, device) -> tuple:

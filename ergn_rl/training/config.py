@@ -53,6 +53,8 @@ def validate_algo(algo: DictConfig) -> None:
            "a list of integers >= 1", q_hidden)
     _check(algo.get("lstm_position") in ("after_gat", "before_gat"), "algo.lstm_position",
            "after_gat | before_gat", algo.get("lstm_position"))
+    _check(algo.get("lstm_cell", "raw") in ("tanh", "raw"), "algo.lstm_cell", "tanh | raw",
+           algo.get("lstm_cell"))
     _check(isinstance(algo.get("dueling", False), bool), "algo.dueling", "true | false",
            algo.get("dueling"))
 

@@ -31,7 +31,7 @@ log = logging.getLogger("ergn_rl")
 
 # fields that shape the network: a resumed run must keep them
 MODEL_FIELDS = ("name", "hidden", "gat_layers", "heads", "q_hidden", "lstm_hidden",
-                "lstm_layers", "lstm_position", "dueling")
+                "lstm_layers", "lstm_position", "lstm_cell", "dueling")
 
 
 class NonFiniteLossError(FloatingPointError):
