@@ -39,9 +39,11 @@ def load_policy(cfg: DictConfig, overrides: list[str], device):
             raise ValueError(
                 f"invalid config: env.size={scenario['size']} / env.view_radius="
                 f"{scenario['view_radius']} give obs_dim {probe.base_env.obs_dim}, but the "
-                f"checkpoint was trained with obs_dim {trained_dim} (size {train_cfg.env.size}): "
-                "the binary position code has ceil(log2 size) bits, so only sizes with the same "
-                "bit count and the same view_radius can reuse it")
+                f"checkpoint was trained with obs_dim {trained_dim} (size {train_cfg.env.size}, "
+                f"position_bits {train_cfg.env.get('position_bits')}): the binary position code "
+                "has env.position_bits bits per coordinate (null: ceil(log2 size)), so only maps "
+                "whose coordinates fit the trained code, with the same view_radius, can reuse "
+                "it; train with env.position_bits=6 to run one policy on maps up to 64 x 64")
         value_net = B.make_value_net_from_cfg(train_cfg.algo, probe.base_env.obs_dim, device)
         value_net.load_state_dict(ckpt["value_net"])
         policy = B.make_qvalue_actor(value_net, probe.full_action_spec_unbatched.to(device))

@@ -291,3 +291,16 @@ def test_observation_by_hand():
                                       ("y_bits", 7, 12), ("patch", 12, 21),
                                       ("healthy_neighbours", 21, 38),
                                       ("faulty_neighbours", 38, 55), ("frontier", 55, 59)]
+
+
+def test_position_bits_pad_the_binary_code_and_must_fit_the_map():
+    env = UAVExplorationEnv(size=30, uavs=2, position_bits=6)
+    assert env.obs_dim == 59 + 2
+    td = env.reset(TensorDict({"agents": TensorDict(
+        {"position": torch.tensor([[5, 29], [0, 0]])}, [2])}, []), set_state=True)
+    o = td["agents", "observation"][0].tolist()
+    assert o[2:8] == [0, 0, 0, 1, 0, 1]  # x = 5 in 6 bits
+    assert o[8:14] == [0, 1, 1, 1, 0, 1]  # y = 29
+    assert UAVExplorationEnv(size=40, uavs=2, position_bits=6).obs_dim == env.obs_dim
+    with pytest.raises(ValueError, match=r"position_bits must be >= 6 .*size=40"):
+        UAVExplorationEnv(size=40, position_bits=5)

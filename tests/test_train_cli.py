@@ -48,6 +48,21 @@ def test_every_variant_trains_logs_checkpoints_and_evaluates(algo, tiny, tmp_pat
         assert len(list(csv.DictReader(fh))) == 51  # reset + 50 steps of env=small
 
 
+def test_a_policy_runs_on_a_larger_map_when_its_position_code_fits(tiny, tmp_path):
+    run = tmp_path / "dqn"
+    run_cli("ergn_rl.train", ["algo=dqn", *tiny, "eval.episodes=0", f"hydra.run.dir={run}"])
+    out = tmp_path / "size16"
+    run_cli("ergn_rl.evaluate", [f"checkpoint={run}", "episodes=2", "gif=false", "env.size=16",
+                                 f"out_dir={out}", f"hydra.run.dir={out}"])
+    assert json.loads((out / "summary.json").read_text())["cells"] == 256
+    # a code too short for the trained network is refused before any episode runs
+    proc = run_cli("ergn_rl.evaluate", [f"checkpoint={run}", "episodes=2", "env.position_bits=4",
+                                        f"out_dir={tmp_path / 'x'}",
+                                        f"hydra.run.dir={tmp_path / 'x'}"], check=False)
+    assert proc.returncode != 0 and "env.position_bits" in proc.stderr
+    assert not (tmp_path / "x" / "summary.json").exists()
+
+
 def test_resume_continues_the_frame_count(tiny, tmp_path):
     run = tmp_path / "run"
     run_cli("ergn_rl.train", ["algo=dgn", *tiny, f"hydra.run.dir={run}"])

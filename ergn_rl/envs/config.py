@@ -88,11 +88,25 @@ def position_bits(size: int) -> int:
     return max(1, (int(size) - 1).bit_length())
 
 
-def observation_dim(size: int = 30, view_radius: int = 1, **_) -> int:
+def _as_position_bits(size: int, value) -> int:
+    """``None`` -> ``ceil(log2 size)``; an explicit value must be at least that."""
+    need = position_bits(size)
+    if value is None:
+        return need
+    bits = _as_int("position_bits", value, low=1)
+    if bits < need:
+        raise ValueError(f"position_bits must be >= {need} (ceil(log2 size) for size={size}) "
+                         f"or null, got {bits}")
+    return bits
+
+
+def observation_dim(size: int = 30, view_radius: int = 1, position_bits: int | None = None,
+                    **_) -> int:
     """Length of one UAV's observation for this configuration (59 at the defaults)."""
     size = _as_int("size", size, low=1)
     view_radius = _as_int("view_radius", view_radius, low=0)
-    return 2 + 2 * position_bits(size) + (2 * view_radius + 1) ** 2 + 2 * 17 + 4
+    bits = _as_position_bits(size, position_bits)
+    return 2 + 2 * bits + (2 * view_radius + 1) ** 2 + 2 * 17 + 4
 
 
 @dataclass(frozen=True)
@@ -115,6 +129,7 @@ class EnvConfig:
     global_scale: float
     view_radius: int
     sense_radius: int
+    position_bits: int
     batch_size: torch.Size
     comm_d2: int
     rescue_d2: int
@@ -134,11 +149,11 @@ class EnvConfig:
 
     @property
     def obs_dim(self) -> int:
-        return observation_dim(self.size, self.view_radius)
+        return observation_dim(self.size, self.view_radius, self.position_bits)
 
     @property
     def bits(self) -> int:
-        return position_bits(self.size)
+        return self.position_bits
 
 
 def _as_batch_size(value) -> torch.Size:
@@ -190,6 +205,7 @@ def validate_config(
     view_radius=1,
     sense_radius=5,
     batch_size=(),
+    position_bits=None,
 ) -> EnvConfig:
     """Check every field; returns an :class:`EnvConfig` or raises ``ValueError``."""
     size = _as_int("size", size, low=1)
@@ -207,6 +223,7 @@ def validate_config(
     global_scale = _as_real("global_scale", global_scale, strict=True)
     view_radius = _as_int("view_radius", view_radius, low=0)
     sense_radius = _as_int("sense_radius", sense_radius, low=0)
+    bits = _as_position_bits(size, position_bits)
     batch_size = _as_batch_size(batch_size)
     cap = 2 * n_cells + 1  # above any squared distance on the map
     return EnvConfig(
@@ -214,6 +231,6 @@ def validate_config(
         explore_radius=explore_radius, energy_low=low, energy_high=high, energy_cost=energy_cost,
         rescue_range=rescue_range, rescue_energy=rescue_energy, new_cell_reward=new_cell_reward,
         barrier_penalty=barrier_penalty, global_scale=global_scale, view_radius=view_radius,
-        sense_radius=sense_radius, batch_size=batch_size,
+        sense_radius=sense_radius, position_bits=bits, batch_size=batch_size,
         comm_d2=_sq_threshold(comm_range, cap), rescue_d2=_sq_threshold(rescue_range, cap),
     )

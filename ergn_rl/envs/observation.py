@@ -1,6 +1,7 @@
 """The per-UAV local observation: precomputed lookup tables and a vectorised builder.
 
-Layout of one UAV's observation (float32), in this order; ``b = ceil(log2 L)`` (at least 1),
+Layout of one UAV's observation (float32), in this order; ``b = position_bits`` (by default
+``ceil(log2 L)``, at least 1),
 ``v = view_radius``, ``R = sense_radius``, ``N = uavs``:
 
 ==============  ======================  =========================================================
@@ -38,7 +39,7 @@ from __future__ import annotations
 
 import torch
 
-from .config import EnvConfig, position_bits
+from .config import EnvConfig
 
 __all__ = ["ObservationTables", "ObservationBuilder", "sat_from_explored", "observation_layout"]
 
@@ -53,7 +54,7 @@ RESCUER = 64  # pair-code bit: j is healthy (after spending) and within rescue_r
 
 def observation_layout(cfg: EnvConfig) -> list[tuple[str, int, int]]:
     """``[(name, start, stop), ...]`` index ranges of the observation for ``cfg``."""
-    b = position_bits(cfg.size)
+    b = cfg.bits
     p = (2 * cfg.view_radius + 1) ** 2
     parts = [("energy", 1), ("status", 1), ("x_bits", b), ("y_bits", b), ("patch", p),
              ("healthy_neighbours", PER_STATUS), ("faulty_neighbours", PER_STATUS), ("frontier", 4)]
@@ -103,7 +104,7 @@ class ObservationTables:
         self.energy_scale = 1.0 / cfg.energy_norm
         self.layout = {name: (a, b) for name, a, b in observation_layout(cfg)}
         self.obs_dim = cfg.obs_dim
-        bits = position_bits(size)
+        bits = cfg.bits
         xs, ys = cell_coords(size)
         shifts = torch.arange(bits - 1, -1, -1)
         xb = (xs[:, None] >> shifts) & 1
