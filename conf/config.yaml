@@ -23,6 +23,8 @@ train:
   batch_size: 128          # world-steps per gradient step
   seq_len: 1               # ergn_lstm: train on runs of this many consecutive steps (the LSTM unrolls
                            # from the stored state at each run's start); 1 = single transitions
+  burn_in: 0               # with seq_len > 1: extra steps before each run, unrolled without loss to
+                           # refresh its stale stored state with the current weights (R2D2)
   updates_per_batch: 20    # gradient steps per collector batch (20 x 128 / 1600: each frame replayed 1.6 times)
   gamma: 0.99              # discount
   lr: 3.0e-4               # Adam learning rate

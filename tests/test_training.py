@@ -209,6 +209,43 @@ def test_lstm_sequence_training_replays_slices_with_acting_time_q(tiny):
     assert lstm.lstm.weight_hh_l0.grad.abs().sum() > 0  # gradients flow through time
 
 
+def test_burn_in_refreshes_the_stored_state_with_the_current_weights(tiny):
+    seq_len, burn_in = 4, 3
+    cfg = compose([*tiny, "algo=ergn_lstm", f"train.seq_len={seq_len}",
+                   f"train.burn_in={burn_in}"])
+    torch.manual_seed(0)
+    scenario = B.env_kwargs(cfg.env)
+    probe = B.make_env(scenario, 1)
+    value_net = B.make_value_net_from_cfg(cfg.algo, probe.base_env.obs_dim, "cpu")
+    B.use_sequence_training(value_net)
+    primers = tuple(B.value_net_primers(value_net, probe.base_env.n_agents))
+    env = B.make_env(scenario, 4, "cpu", 0, primers)
+    actor = B.make_qvalue_actor(value_net, env.full_action_spec_unbatched)
+    collector = B.Collector(env, actor, frames_per_batch=4 * 25, total_frames=4 * 25,
+                            postproc=AgentDone(1.0))
+    batch = next(iter(collector))
+    collector.shutdown()
+    buffer = B.make_replay_buffer(cfg.train, seq_len=seq_len, burn_in=burn_in)
+    buffer.extend(batch.select(*B.transition_keys(value_net, sequences=True)).reshape(-1))
+    sample = buffer.sample().reshape(-1, burn_in + seq_len)
+    assert sample.shape == (cfg.train.batch_size // seq_len, burn_in + seq_len)
+    key = ("agents", "recurrent_state_h")
+    # same weights as when acting: the refreshed states are the stored ones
+    same = B.refresh_recurrent_state(value_net, sample, burn_in)
+    assert same.shape == (sample.shape[0], seq_len)
+    torch.testing.assert_close(same.get(key), sample[:, burn_in:].get(key))
+    torch.testing.assert_close(same.get(("next", *key)), sample[:, burn_in:].get(("next", *key)))
+    # new weights: the first state is recomputed, the later stored ones are left (never read)
+    with torch.no_grad():
+        for p in value_net.parameters():
+            p.add_(0.1 * torch.randn_like(p))
+    fresh = B.refresh_recurrent_state(value_net, sample, burn_in)
+    assert not torch.allclose(fresh.get(key)[:, 0], sample.get(key)[:, burn_in])
+    torch.testing.assert_close(fresh.get(key)[:, 1:], sample.get(key)[:, burn_in + 1:])
+    loss_module, _ = B.make_loss(actor, cfg.train)
+    assert torch.isfinite(loss_module(fresh)["loss"])
+
+
 @pytest.mark.parametrize("override,message", [
     (["train.seq_len=5"], "divisor of train.batch_size"),
     (["train.seq_len=64", "train.batch_size=128"], r"in \[1, 50\].*steps per world"),

@@ -8,12 +8,13 @@ from pathlib import Path
 
 import torch
 from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictSequential
 from torchrl.collectors import Collector, MultiSyncCollector
 from torchrl.data import LazyMemmapStorage, LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.data.replay_buffers import RandomSampler, SliceSampler
 from torchrl.envs import Compose, InitTracker, RewardSum, TransformedEnv
-from torchrl.modules import EGreedyModule
+from torchrl.modules import EGreedyModule, set_recurrent_mode
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 
 from ergn_rl.envs import UAVExplorationEnv
@@ -24,6 +25,8 @@ from ergn_rl.training.agent_done import AgentDone
 ACTION_KEY = ("agents", "action")
 EPISODE_RETURN_KEY = ("agents", "episode_reward")
 TRAJ_KEY = ("collector", "traj_ids")
+RECURRENT_STATE_H = ("agents", "recurrent_state_h")
+RECURRENT_STATE_C = ("agents", "recurrent_state_c")
 
 
 def env_kwargs(env_cfg: DictConfig | dict) -> dict:
@@ -121,29 +124,54 @@ def use_sequence_training(value_net) -> None:
             m.step_mode = False
 
 
-def make_replay_buffer(train: DictConfig, scratch_dir: Path | None = None, seq_len: int = 1):
+def refresh_recurrent_state(value_net, sample: TensorDictBase, burn_in: int) -> TensorDictBase:
+    """R2D2's burn-in: ``sample`` holds runs ``[n, burn_in + T]``; the first ``burn_in`` steps
+    are unrolled with the current weights (no gradient) from the stored state, and the returned
+    ``[n, T]`` runs start from the state reached (and, under ``"next"``, the state after their
+    first step), instead of the stale one stored when the data was collected."""
+    if burn_in == 0:
+        return sample
+    head = sample[:, : burn_in + 1].clone()
+    with torch.no_grad(), set_recurrent_mode(True):
+        head = value_net(head)
+    rest = sample[:, burn_in:].clone()
+    for key in (RECURRENT_STATE_H, RECURRENT_STATE_C):
+        reached = head.get(("next", *key))  # [n, burn_in + 1, N, layers, H]: after each step
+        now, nxt = rest.get(key).clone(), rest.get(("next", *key)).clone()
+        now[:, 0] = reached[:, burn_in - 1]
+        nxt[:, 0] = reached[:, burn_in]
+        rest.set(key, now)
+        rest.set(("next", *key), nxt)
+    return rest
+
+
+def make_replay_buffer(train: DictConfig, scratch_dir: Path | None = None, seq_len: int = 1,
+                       burn_in: int = 0):
     """``TensorDictReplayBuffer`` over world-steps (each row holds all N agents).
 
-    With ``seq_len > 1`` a ``SliceSampler`` draws ``batch_size / seq_len`` runs of ``seq_len``
-    consecutive steps of one episode (cut where ``("collector", "traj_ids")`` changes, so a run
-    never spans two episodes or two collector batches); the loop reshapes the sample to
-    ``[batch_size / seq_len, seq_len]``. Stored flags are left as they are (``init_key=None``).
+    With ``seq_len > 1`` a ``SliceSampler`` draws ``batch_size / seq_len`` runs of
+    ``burn_in + seq_len`` consecutive steps of one episode (cut where
+    ``("collector", "traj_ids")`` changes, so a run never spans two episodes or two collector
+    batches); the loop reshapes the sample to ``[batch_size / seq_len, burn_in + seq_len]``
+    (see :func:`refresh_recurrent_state`). Stored flags are left as they are (``init_key=None``).
     """
     if train.storage == "memmap":
         storage = LazyMemmapStorage(train.buffer_size,
                                     scratch_dir=str(scratch_dir) if scratch_dir else None)
     else:
         storage = LazyTensorStorage(train.buffer_size)
+    batch_size = int(train.batch_size)
     if seq_len > 1:
-        sampler = SliceSampler(slice_len=seq_len, traj_key=TRAJ_KEY, strict_length=True,
-                               init_key=None, truncated_key=None)
+        sampler = SliceSampler(slice_len=seq_len + burn_in, traj_key=TRAJ_KEY,
+                               strict_length=True, init_key=None, truncated_key=None)
+        batch_size = batch_size // seq_len * (seq_len + burn_in)
     elif train.sampler == "prioritized":
         from torchrl.data import PrioritizedSampler
 
         sampler = PrioritizedSampler(train.buffer_size, alpha=0.6, beta=0.4)
     else:
         sampler = RandomSampler()
-    return TensorDictReplayBuffer(storage=storage, sampler=sampler, batch_size=train.batch_size)
+    return TensorDictReplayBuffer(storage=storage, sampler=sampler, batch_size=batch_size)
 
 
 def transition_keys(value_net, sequences: bool = False) -> list:
@@ -181,5 +209,5 @@ def make_collector(cfg: DictConfig, env, explore_policy, frames: int, primers: t
 
 __all__ = ["make_env", "make_value_net_from_cfg", "make_exploration", "epsilon_at",
            "make_loss", "make_postproc", "make_replay_buffer", "transition_keys",
-           "is_recurrent", "sequence_len", "use_sequence_training",
+           "is_recurrent", "sequence_len", "use_sequence_training", "refresh_recurrent_state",
            "make_collector", "env_kwargs", "value_net_primers", "make_qvalue_actor"]

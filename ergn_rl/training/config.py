@@ -67,7 +67,7 @@ def validate_train(train: DictConfig) -> None:
     for field in ("total_frames", "frames_per_batch", "buffer_size", "batch_size",
                   "updates_per_batch", "hard_update_interval", "log_every", "seq_len"):
         positive_int(field)
-    for field in ("init_random_frames", "eps_frames", "checkpoint_every"):
+    for field in ("init_random_frames", "eps_frames", "checkpoint_every", "burn_in"):
         positive_int(field, 0)
     g = train.gamma
     _check(_is_num(g) and 0.0 <= g <= 1.0, "train.gamma", "a number in [0, 1]", g)
@@ -140,10 +140,11 @@ def validate_sequences(cfg: DictConfig) -> None:
     _check(train.batch_size % seq_len == 0, "train.seq_len",
            f"a divisor of train.batch_size={train.batch_size}", seq_len)
     steps = -(-train.frames_per_batch // cfg.env.batch)  # steps per world per collector batch
-    limit = min(steps, cfg.env.max_steps)
+    limit = min(steps, cfg.env.max_steps) - train.burn_in
     _check(seq_len <= limit, "train.seq_len",
            f"an integer in [1, {limit}] (steps per world in one collector batch = "
-           "train.frames_per_batch / env.batch, and env.max_steps)", seq_len)
+           "train.frames_per_batch / env.batch, and env.max_steps, minus train.burn_in)",
+           seq_len)
     _check(train.sampler == "uniform", "train.sampler",
            "uniform when train.seq_len > 1 (slices are drawn uniformly)", train.sampler)
 

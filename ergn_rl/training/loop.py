@@ -160,7 +160,8 @@ def train(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = No
     seq_len = B.sequence_len(train_cfg, value_net)
     if seq_len > 1:
         B.use_sequence_training(value_net)
-    buffer = B.make_replay_buffer(train_cfg, run_dir / "buffer", seq_len)
+    burn_in = int(train_cfg.burn_in) if seq_len > 1 else 0
+    buffer = B.make_replay_buffer(train_cfg, run_dir / "buffer", seq_len, burn_in)
     keys = B.transition_keys(value_net, sequences=seq_len > 1)
 
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
@@ -200,7 +201,8 @@ def train(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = No
                 for _ in range(int(train_cfg.updates_per_batch)):
                     sample = buffer.sample().to(device)
                     if seq_len > 1:  # [n_slices, seq_len]: the LSTM runs along the slices
-                        sample = sample.reshape(-1, seq_len)
+                        sample = sample.reshape(-1, burn_in + seq_len)
+                        sample = B.refresh_recurrent_state(value_net, sample, burn_in)
                     loss = loss_module(sample)["loss"]
                     if not torch.isfinite(loss):
                         raise NonFiniteLossError(
