@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates every number and figure of docs/results.md (about 75 min on a 2-core CPU).
+#   TRAIN_ONLY=1 ALGOS=dqn,dgn bash scripts/paper_results.sh DIR   trains part of the sweep
 #   bash scripts/paper_results.sh [SWEEP_DIR]      (default multirun/paper)
 # Stage 1 trains the four variants x 3 seeds; stages 2-4 only evaluate, so
 #   SKIP_TRAIN=1 bash scripts/paper_results.sh DIR   re-evaluates an existing sweep.
@@ -7,15 +8,18 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 SWEEP=${1:-multirun/paper}
-FRAMES=${FRAMES:-400000}
+FRAMES=${FRAMES:-600000}
+ALGOS=${ALGOS:-dqn,dgn,ergn,ergn_lstm}
 
-# 1. training: 4 variants x 3 seeds, two jobs at a time (joblib launcher), one thread each
+# 1. training: the variants x 3 seeds, two jobs at a time (joblib launcher), one thread each;
+#    every other setting is the configs' default. ALGOS=ergn_lstm trains one variant into the
+#    same sweep folder (run folders are named NUM_ALGO_sSEED, so sweeps can share it).
 if [ -z "${SKIP_TRAIN:-}" ]; then
   $PY -m ergn_rl.train -m hydra/launcher=local hydra.launcher.n_jobs=2 threads=1 \
-    seed=0,1,2 algo=dqn,dgn,ergn,ergn_lstm train.total_frames="$FRAMES" \
-    train.eps_frames=$((FRAMES / 2)) train.updates_per_batch=20 eval.episodes=100 \
-    hydra.sweep.dir="$SWEEP"
+    seed=0,1,2 algo="$ALGOS" train.total_frames="$FRAMES" \
+    train.eps_frames=$((FRAMES / 2)) eval.episodes=0 hydra.sweep.dir="$SWEEP"
 fi
+[ -n "${TRAIN_ONLY:-}" ] && exit 0
 
 # 2. every final checkpoint: 100 greedy episodes with ergn_rl.evaluate (GIF every 4th step)
 for run in "$SWEEP"/*_s*/; do

@@ -12,7 +12,8 @@ new_cell_reward: 10.0  # reward per newly explored cell (split among the UAVs th
 barrier_penalty: 10.0  # penalty per attempt to leave the map
 global_scale: 100.0    # global reward = (explored - L*L) / global_scale
 view_radius: 1         # radius of the explored-map patch in the observation ((2r+1)^2 cells)
-sense_radius: 5        # reach of the 4 directional unexplored-fraction sensors in the observation
+sense_radius: 15       # reach of the 4 directional unexplored-fraction sensors in the observation
+                       # (15: half the map, so a UAV with nothing unexplored nearby still sees where to go)
 position_bits: 6       # bits of the binary x and y codes (null: ceil(log2 size)); 6 lets a policy trained
                        # at L = 30 run on maps up to 64 x 64 (evaluate env.size=40)
 batch: 32              # worlds stepped in parallel by one vectorised environment
