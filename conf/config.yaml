@@ -21,9 +21,9 @@ train:
   storage: tensor          # tensor (RAM) | memmap (disk-backed, LazyMemmapStorage)
   sampler: uniform         # uniform | prioritized (needs torchrl's C++ extension; see docs)
   batch_size: 128          # world-steps per gradient step
-  seq_len: 8               # ergn_lstm: train on runs of this many consecutive steps (the LSTM unrolls
+  seq_len: 1               # ergn_lstm: train on runs of this many consecutive steps (the LSTM unrolls
                            # from the stored state at each run's start); 1 = single transitions
-  burn_in: 8               # with seq_len > 1: extra steps before each run, unrolled without loss to
+  burn_in: 0               # with seq_len > 1: extra steps before each run, unrolled without loss to
                            # refresh its stale stored state with the current weights (R2D2)
   updates_per_batch: 20    # gradient steps per collector batch (20 x 128 / 1600: each frame replayed 1.6 times)
   gamma: 0.95              # discount (0.99 left the Q-values far from converged at this budget: see results.md)
