@@ -246,6 +246,14 @@ def test_burn_in_refreshes_the_stored_state_with_the_current_weights(tiny):
     assert torch.isfinite(loss_module(fresh)["loss"])
 
 
+def test_sequence_training_runs_end_to_end(tiny, tmp_path):
+    summary = train(compose([*tiny, "algo=ergn_lstm", "train.seq_len=4", "train.burn_in=2",
+                             "eval.episodes=2", "logger=none"]), tmp_path)
+    assert summary["updates"] > 0 and summary["eval"]["episodes"] == 2
+    rows = _metrics(tmp_path)
+    assert all(r["loss"] not in ("", "nan") for r in rows[1:])
+
+
 @pytest.mark.parametrize("override,message", [
     (["train.seq_len=5"], "divisor of train.batch_size"),
     (["train.seq_len=64", "train.batch_size=128"], r"in \[1, 50\].*steps per world"),
