@@ -54,6 +54,7 @@ done
 $PY -m ergn_rl.report "$SWEEP" --out docs/results --inject docs/results.md --inject README.md
 
 # 6. small artifacts next to the report: per-run logs and summaries, final checkpoints, frames
+rm -rf docs/results/runs docs/results/evaluations
 for run in "$SWEEP"/*_s*/; do
   name=$(basename "$run"); dst=docs/results/runs/$name; mkdir -p "$dst"
   cp "$run/metrics.csv" "$run/config.yaml" "$run/summary.json" "$dst/"
