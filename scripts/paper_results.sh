@@ -33,9 +33,8 @@ for algo in random frontier; do
     out_dir="$SWEEP/baselines/$algo" hydra.run.dir="$SWEEP/baselines/$algo"
 done
 
-# 4. generalisation of the best ERGN-LSTM seed (highest final coverage), no retraining.
-#    L=40 cannot reuse a policy trained at L=30: positions are coded in ceil(log2 L) bits
-#    (5 -> 6), so evaluate.py refuses it; L=32 is the largest map with the same code.
+# 4. generalisation of the best ERGN-LSTM seed (highest final coverage), no retraining:
+#    N = 5 and 20, and L = 40 (the 6-bit position code of conf/env/paper.yaml fits maps up to 64)
 best=$($PY - "$SWEEP" <<'PYEOF'
 import json, pathlib, sys
 runs = sorted(pathlib.Path(sys.argv[1]).glob("*_ergn_lstm_s*/evaluation/summary.json"))
@@ -43,7 +42,7 @@ print(max(runs, key=lambda p: json.loads(p.read_text())["coverage_final_mean"]).
 PYEOF
 )
 echo "best ERGN-LSTM run: $best"
-for spec in "uavs5 env.uavs=5" "uavs20 env.uavs=20" "size32 env.size=32"; do
+for spec in "uavs5 env.uavs=5" "uavs20 env.uavs=20" "size40 env.size=40"; do
   set -- $spec
   $PY -m ergn_rl.evaluate checkpoint="$best" episodes=100 gif=false "$2" \
     label="ergn_lstm@$1" out_dir="$SWEEP/generalisation/$1" \
