@@ -155,27 +155,37 @@ def test_lstm_loss_time_q_equals_acting_time_q(tiny):
     assert h[:, 0].abs().sum() == 0 and h[:, 5].abs().sum() > 0  # zero at reset, then advances
 
 
-def test_lstm_sequence_training_replays_slices_with_acting_time_q(tiny):
-    """With ``train.seq_len``, the buffer hands out runs of consecutive steps of one episode and
-    the LSTM unrolls along them from the stored state at each run's start: with unchanged
-    weights that reproduces, at every step of every run, the Q-values the policy acted with."""
-    seq_len = 4
-    cfg = compose([*tiny, "algo=ergn_lstm", f"train.seq_len={seq_len}"])
+def _collect_for_sequences(cfg, max_steps=None):
+    """A sequence-mode ERGN-LSTM, its actor, and one collector batch [4 worlds, 25 steps]
+    replayed into the configured slice buffer: ``(value_net, actor, batch, buffer)``."""
     torch.manual_seed(0)
-    scenario = {**B.env_kwargs(cfg.env), "max_steps": 10}  # episodes end inside the rollout
+    scenario = B.env_kwargs(cfg.env)
+    if max_steps:
+        scenario["max_steps"] = max_steps
     probe = B.make_env(scenario, 1)
     value_net = B.make_value_net_from_cfg(cfg.algo, probe.base_env.obs_dim, "cpu")
-    assert B.sequence_len(cfg.train, value_net) == seq_len
     B.use_sequence_training(value_net)
     primers = tuple(B.value_net_primers(value_net, probe.base_env.n_agents))
     env = B.make_env(scenario, 4, "cpu", 0, primers)
     actor = B.make_qvalue_actor(value_net, env.full_action_spec_unbatched)
     collector = B.Collector(env, actor, frames_per_batch=4 * 25, total_frames=4 * 25,
                             postproc=AgentDone(1.0))
-    batch = next(iter(collector))  # [4, 25]
+    batch = next(iter(collector))
     collector.shutdown()
-    buffer = B.make_replay_buffer(cfg.train, seq_len=seq_len)
+    buffer = B.make_replay_buffer(cfg.train, seq_len=int(cfg.train.seq_len),
+                                  burn_in=int(cfg.train.burn_in))
     buffer.extend(batch.select(*B.transition_keys(value_net, sequences=True)).reshape(-1))
+    return value_net, actor, batch, buffer
+
+
+def test_lstm_sequence_training_replays_slices_with_acting_time_q(tiny):
+    """With ``train.seq_len``, the buffer hands out runs of consecutive steps of one episode and
+    the LSTM unrolls along them from the stored state at each run's start: with unchanged
+    weights that reproduces, at every step of every run, the Q-values the policy acted with."""
+    seq_len = 4
+    cfg = compose([*tiny, "algo=ergn_lstm", f"train.seq_len={seq_len}"])
+    value_net, actor, batch, buffer = _collect_for_sequences(cfg, max_steps=10)  # ends inside
+    assert B.sequence_len(cfg.train, value_net) == seq_len
     sample = buffer.sample().reshape(-1, seq_len)
     assert sample.shape == (cfg.train.batch_size // seq_len, seq_len)
     traj = sample["collector", "traj_ids"]
@@ -213,20 +223,7 @@ def test_burn_in_refreshes_the_stored_state_with_the_current_weights(tiny):
     seq_len, burn_in = 4, 3
     cfg = compose([*tiny, "algo=ergn_lstm", f"train.seq_len={seq_len}",
                    f"train.burn_in={burn_in}"])
-    torch.manual_seed(0)
-    scenario = B.env_kwargs(cfg.env)
-    probe = B.make_env(scenario, 1)
-    value_net = B.make_value_net_from_cfg(cfg.algo, probe.base_env.obs_dim, "cpu")
-    B.use_sequence_training(value_net)
-    primers = tuple(B.value_net_primers(value_net, probe.base_env.n_agents))
-    env = B.make_env(scenario, 4, "cpu", 0, primers)
-    actor = B.make_qvalue_actor(value_net, env.full_action_spec_unbatched)
-    collector = B.Collector(env, actor, frames_per_batch=4 * 25, total_frames=4 * 25,
-                            postproc=AgentDone(1.0))
-    batch = next(iter(collector))
-    collector.shutdown()
-    buffer = B.make_replay_buffer(cfg.train, seq_len=seq_len, burn_in=burn_in)
-    buffer.extend(batch.select(*B.transition_keys(value_net, sequences=True)).reshape(-1))
+    value_net, actor, batch, buffer = _collect_for_sequences(cfg)
     sample = buffer.sample().reshape(-1, burn_in + seq_len)
     assert sample.shape == (cfg.train.batch_size // seq_len, burn_in + seq_len)
     key = ("agents", "recurrent_state_h")
