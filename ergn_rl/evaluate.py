@@ -44,11 +44,8 @@ def load_policy(cfg: DictConfig, overrides: list[str], device):
                 "has env.position_bits bits per coordinate (null: ceil(log2 size)), so only maps "
                 "whose coordinates fit the trained code, with the same view_radius, can reuse "
                 "it; train with env.position_bits=6 to run one policy on maps up to 64 x 64")
-        value_net = B.make_value_net_from_cfg(train_cfg.algo, probe.base_env.obs_dim, device)
-        value_net.load_state_dict(ckpt["value_net"])
-        policy = B.make_qvalue_actor(value_net, probe.full_action_spec_unbatched.to(device))
-        primers = tuple(B.value_net_primers(value_net, probe.base_env.n_agents))
-        return policy.eval(), scenario, primers, train_cfg.algo.name
+        policy, primers = B.make_policy_from_checkpoint(ckpt, scenario, device)
+        return policy, scenario, primers, train_cfg.algo.name
     if cfg.get("algo") is None or not cfg.algo.get("scripted", False):
         raise ValueError("invalid config: give checkpoint=PATH, or algo=random | algo=frontier "
                          "for a scripted baseline")

@@ -43,7 +43,9 @@ def find_runs(root: Path) -> tuple[dict, dict]:
         summary_path = next((p for p in (run / "evaluation" / "summary.json",
                                          run / "eval" / "summary.json") if p.exists()), None)
         train_summary = run / "summary.json"
+        final_path = run / "evaluation_final" / "summary.json"
         training[cfg["algo"]["name"]].append({
+            "final_eval": json.loads(final_path.read_text()) if final_path.exists() else None,
             "dir": run, "seed": cfg["seed"], "metrics": read_csv(metrics),
             "eval": json.loads(summary_path.read_text()) if summary_path else None,
             "curve": summary_path.parent / "coverage_curve.csv" if summary_path else None,
@@ -100,6 +102,30 @@ def build_table(training: dict, eval_only: dict) -> tuple[str, list[dict]]:
     return "\n".join(lines), rows
 
 
+def build_seed_table(training: dict) -> str:
+    """Per-seed cells at the last step / repairs of each run's evaluated checkpoint, with the
+    last checkpoint's cells beside it when ``evaluation_final/`` exists."""
+    runs = {k: sorted((r for r in v if r.get("eval")), key=lambda r: r["seed"])
+            for k, v in training.items()}
+    seeds = sorted({r["seed"] for v in runs.values() for r in v})
+    lines = ["| variant | " + " | ".join(f"seed {s}" for s in seeds) + " |",
+             "|---|" + "---|" * len(seeds)]
+    for name in sorted(runs, key=lambda k: ORDER.index(k) if k in ORDER else 99):
+        by_seed = {r["seed"]: r for r in runs[name]}
+        cells = []
+        for seed in seeds:
+            r = by_seed.get(seed)
+            if r is None:
+                cells.append("-")
+                continue
+            text = f"{r['eval']['coverage_final_mean']:.0f} / {r['eval']['repaired_mean']:.1f}"
+            if r.get("final_eval"):
+                text += f" (last: {r['final_eval']['coverage_final_mean']:.0f})"
+            cells.append(text)
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def mean_curve(paths: list[Path], out: Path) -> Path:
     """Average several coverage_curve.csv files (per-seed means) into one, CI across seeds."""
     curves = [read_csv(p) for p in paths]
@@ -113,9 +139,9 @@ def mean_curve(paths: list[Path], out: Path) -> Path:
     return out
 
 
-def make_report(root: Path, out: Path) -> tuple[Path, str]:
+def make_report(root: Path, out: Path) -> tuple[Path, dict[str, str]]:
     """Write ``report.md``, ``results.csv`` and the figures into ``out``; return
-    ``(report path, markdown table)``."""
+    ``(report path, {"results": markdown table, "seeds": per-seed table})``."""
     training, eval_only = find_runs(root)
     if not training and not eval_only:
         raise FileNotFoundError(f"no training runs (metrics.csv) or evaluations (summary.json) "
@@ -157,25 +183,34 @@ def make_report(root: Path, out: Path) -> tuple[Path, str]:
             for r in rows:
                 fh.write(",".join(f"{v:.3f}" if isinstance(v, float) else str(v)
                                   for v in r.values()) + "\n")
+    seeds = build_seed_table(training) if training else ""
     md = [f"# Results from `{root}`", "", "Mean of per-seed evaluation means ± 95% CI "
           "(Student t across seeds; a single run shows its mean).", "", table, ""]
+    if seeds:
+        md += ["Per seed: cells at the last step / repaired (last checkpoint's cells).", "",
+               seeds, ""]
     md += [f"![{f.stem}]({f.name})" for f in figures]
     (out / "report.md").write_text("\n".join(md) + "\n")
     print(table)
-    return out / "report.md", table
+    return out / "report.md", {"results": table, "seeds": seeds}
 
 
 MARK_START, MARK_END = "<!-- results:start -->", "<!-- results:end -->"
 
 
-def inject(table: str, target: Path) -> None:
-    """Replace the text between the results markers of ``target`` with ``table``."""
+def inject(table: str, target: Path, name: str = "results", required: bool = True) -> bool:
+    """Replace the text between the ``<!-- NAME:start -->`` / ``<!-- NAME:end -->`` markers of
+    ``target`` with ``table``; without the markers, raise (``required``) or return False."""
+    start, end = f"<!-- {name}:start -->", f"<!-- {name}:end -->"
     text = target.read_text()
-    if MARK_START not in text or MARK_END not in text:
-        raise ValueError(f"{target} has no {MARK_START} ... {MARK_END} markers")
-    head, rest = text.split(MARK_START, 1)
-    _, tail = rest.split(MARK_END, 1)
-    target.write_text(f"{head}{MARK_START}\n{table}\n{MARK_END}{tail}")
+    if start not in text or end not in text:
+        if required:
+            raise ValueError(f"{target} has no {start} ... {end} markers")
+        return False
+    head, rest = text.split(start, 1)
+    _, tail = rest.split(end, 1)
+    target.write_text(f"{head}{start}\n{table}\n{end}{tail}")
+    return True
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -185,13 +220,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, default=None, help="output folder (default DIR/report)")
     parser.add_argument("--inject", type=Path, action="append", default=[],
                         help="also write the table between the <!-- results:start/end --> "
-                             "markers of this markdown file (repeatable)")
+                             "markers of this markdown file, and the per-seed table between "
+                             "its <!-- seeds:start/end --> markers if any (repeatable)")
     args = parser.parse_args(argv)
     if not args.dir.is_dir():
         parser.error(f"not a directory: {args.dir}")
-    path, table = make_report(args.dir, args.out or args.dir / "report")
+    path, tables = make_report(args.dir, args.out or args.dir / "report")
     for target in args.inject:
-        inject(table, target)
+        inject(tables["results"], target)
+        if tables["seeds"]:  # optional <!-- seeds:start/end --> markers: the per-seed table
+            inject(tables["seeds"], target, name="seeds", required=False)
     print(f"report written to {path}")
 
 

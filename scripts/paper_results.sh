@@ -21,10 +21,15 @@ if [ -z "${SKIP_TRAIN:-}" ]; then
 fi
 [ -n "${TRAIN_ONLY:-}" ] && exit 0
 
-# 2. every final checkpoint: 100 greedy episodes with ergn_rl.evaluate (GIF every 4th step)
+# 2. every run: pick its best checkpoint on 20 validation episodes (seed 777), then evaluate
+#    that one on the 100 test episodes (seed 12345, GIF every 4th step) -> evaluation/, and the
+#    last checkpoint on the same test episodes -> evaluation_final/ (reported beside it)
 for run in "$SWEEP"/*_s*/; do
-  $PY -m ergn_rl.evaluate checkpoint="$run" episodes=100 gif_every=4 \
+  $PY -m ergn_rl.select "$run" --episodes 20
+  $PY -m ergn_rl.evaluate checkpoint="$run/checkpoints/best.pt" episodes=100 gif_every=4 \
     out_dir="$run/evaluation" hydra.run.dir="$run/evaluation"
+  $PY -m ergn_rl.evaluate checkpoint="$run/checkpoints/last.pt" episodes=100 gif=false \
+    out_dir="$run/evaluation_final" hydra.run.dir="$run/evaluation_final"
 done
 
 # 3. scripted baselines on the same scenario and evaluation seed
@@ -59,10 +64,12 @@ for run in "$SWEEP"/*_s*/; do
   cp "$run/metrics.csv" "$run/config.yaml" "$run/summary.json" "$dst/"
   cp "$run/evaluation/summary.json" "$dst/evaluation_summary.json"
   cp "$run/evaluation/coverage_curve.csv" "$dst/evaluation_coverage_curve.csv"
+  cp "$run/evaluation_final/summary.json" "$dst/evaluation_final_summary.json"
+  cp "$run/selection.csv" "$dst/"
   $PY -c "import sys, torch; from ergn_rl.training.checkpoint import save_checkpoint as s; \
 c = torch.load(sys.argv[1], weights_only=True); \
 s(sys.argv[2], {k: c[k] for k in ('config', 'value_net', 'counters')})" \
-    "$run/checkpoints/final.pt" "$dst/policy.pt"   # weights only: no optimizer, no target
+    "$run/checkpoints/best.pt" "$dst/policy.pt"   # the selected weights: no optimizer, no target
 done
 for g in "$SWEEP"/baselines/* "$SWEEP"/generalisation/*; do
   dst=docs/results/evaluations/$(basename "$g"); mkdir -p "$dst"

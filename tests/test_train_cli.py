@@ -63,6 +63,25 @@ def test_a_policy_runs_on_a_larger_map_when_its_position_code_fits(tiny, tmp_pat
     assert not (tmp_path / "x" / "summary.json").exists()
 
 
+def test_select_saves_the_best_checkpoint_on_validation_episodes(tiny, tmp_path):
+    run = tmp_path / "dgn"
+    run_cli("ergn_rl.train", ["algo=dgn", *tiny, "eval.episodes=0", f"hydra.run.dir={run}"])
+    proc = run_cli("ergn_rl.select", [str(run), "--episodes", "3"])
+    with open(run / "selection.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(r["frames"]) for r in rows] == [800, 1600]  # final.pt repeats frames 1600
+    best = max(rows, key=lambda r: (float(r["coverage_final"]), float(r["repaired"])))
+    assert [r["selected"] for r in rows].count("True") == 1 and best["selected"] == "True"
+    ckpt = torch.load(run / "checkpoints" / "best.pt", weights_only=True)
+    assert ckpt["selected_from"] == {"checkpoint": best["checkpoint"], "episodes": 3,
+                                     "seed": 777}
+    assert "best:" in proc.stdout
+    out = tmp_path / "eval"
+    run_cli("ergn_rl.evaluate", [f"checkpoint={run / 'checkpoints' / 'best.pt'}", "episodes=2",
+                                 "gif=false", f"out_dir={out}", f"hydra.run.dir={out}"])
+    assert json.loads((out / "summary.json").read_text())["episodes"] == 2
+
+
 def test_resume_continues_the_frame_count(tiny, tmp_path):
     run = tmp_path / "run"
     run_cli("ergn_rl.train", ["algo=dgn", *tiny, f"hydra.run.dir={run}"])
@@ -135,12 +154,16 @@ def test_multirun_sweep_and_report(launcher, tiny, tmp_path):
                               "train.total_frames=800", f"hydra.sweep.dir={sweep}"])
     assert len(list(sweep.glob("*/metrics.csv"))) == 4
     page = tmp_path / "page.md"
-    page.write_text("intro\n<!-- results:start -->\nold\n<!-- results:end -->\noutro\n")
+    page.write_text("intro\n<!-- results:start -->\nold\n<!-- results:end -->\n"
+                    "<!-- seeds:start -->\nold seeds\n<!-- seeds:end -->\noutro\n")
     proc = run_cli("ergn_rl.report", [str(sweep), "--out", str(tmp_path / "report"),
                                       "--inject", str(page)])
     assert "| dqn | 2 |" in proc.stdout and "| ergn | 2 |" in proc.stdout
     text = page.read_text()
     assert "old" not in text and "| dqn | 2 |" in text and text.endswith("outro\n")
+    seeds = text.split("<!-- seeds:start -->")[1].split("<!-- seeds:end -->")[0]
+    assert "| variant | seed 0 | seed 1 |" in seeds
+    assert seeds.count("| dqn | ") == 1 and seeds.count("| ergn | ") == 1
     for name in ("report.md", "results.csv", "training_return.png", "coverage_per_step.png"):
         assert (tmp_path / "report" / name).exists(), name
 

@@ -61,6 +61,19 @@ def make_value_net_from_cfg(algo: DictConfig, obs_dim: int, device) -> torch.nn.
         device=device)
 
 
+def make_policy_from_checkpoint(ckpt: dict, scenario: dict, device="cpu") -> tuple:
+    """``(greedy actor in eval mode, primers)`` from a loaded checkpoint, for ``scenario``
+    (the env kwargs it will run on; their observation size must match the trained network's)."""
+    from ergn_rl.training.checkpoint import config_of
+
+    algo = config_of(ckpt).algo
+    probe = make_env(scenario, 1, device)
+    value_net = make_value_net_from_cfg(algo, probe.base_env.obs_dim, device)
+    value_net.load_state_dict(ckpt["value_net"])
+    policy = make_qvalue_actor(value_net, probe.full_action_spec_unbatched.to(device))
+    return policy.eval(), tuple(value_net_primers(value_net, probe.base_env.n_agents))
+
+
 def make_exploration(actor, action_spec, train: DictConfig, device) -> tuple:
     """``actor`` followed by epsilon-greedy; returns ``(explore_policy, egreedy)``.
     Epsilon is set by the loop from the frame count (:func:`epsilon_at`)."""
@@ -207,7 +220,8 @@ def make_collector(cfg: DictConfig, env, explore_policy, frames: int, primers: t
     return collector
 
 
-__all__ = ["make_env", "make_value_net_from_cfg", "make_exploration", "epsilon_at",
+__all__ = ["make_env", "make_value_net_from_cfg", "make_policy_from_checkpoint", "make_exploration",
+           "epsilon_at",
            "make_loss", "make_postproc", "make_replay_buffer", "transition_keys",
            "is_recurrent", "sequence_len", "use_sequence_training", "refresh_recurrent_state",
            "make_collector", "env_kwargs", "value_net_primers", "make_qvalue_actor"]
