@@ -24,7 +24,10 @@ fi
 # 2. every run: pick its best checkpoint on 20 validation episodes (seed 777), then evaluate
 #    that one on the 100 test episodes (seed 12345, GIF every 4th step) -> evaluation/, and the
 #    last checkpoint on the same test episodes -> evaluation_final/ (reported beside it)
+#    (REUSE_EVAL=1 skips the runs that already have both evaluations)
 for run in "$SWEEP"/*_s*/; do
+  if [ -n "${REUSE_EVAL:-}" ] && [ -f "$run/evaluation/summary.json" ] \
+      && [ -f "$run/evaluation_final/summary.json" ]; then continue; fi
   $PY -m ergn_rl.select "$run" --episodes 20
   $PY -m ergn_rl.evaluate checkpoint="$run/checkpoints/best.pt" episodes=100 gif_every=4 \
     out_dir="$run/evaluation" hydra.run.dir="$run/evaluation"
