@@ -169,7 +169,7 @@ def _collect_for_sequences(cfg, max_steps=None):
     env = B.make_env(scenario, 4, "cpu", 0, primers)
     actor = B.make_qvalue_actor(value_net, env.full_action_spec_unbatched)
     collector = B.Collector(env, actor, frames_per_batch=4 * 25, total_frames=4 * 25,
-                            postproc=AgentDone(1.0))
+                            postproc=AgentDone(1.0), auto_register_policy_transforms=False)
     batch = next(iter(collector))
     collector.shutdown()
     buffer = B.make_replay_buffer(cfg.train, seq_len=int(cfg.train.seq_len),
