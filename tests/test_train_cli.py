@@ -85,13 +85,18 @@ def test_select_saves_the_best_checkpoint_on_validation_episodes(tiny, tmp_path)
 def test_resume_continues_the_frame_count(tiny, tmp_path):
     run = tmp_path / "run"
     run_cli("ergn_rl.train", ["algo=dgn", *tiny, f"hydra.run.dir={run}"])
-    run_cli("ergn_rl.train", ["algo=dgn", *tiny, f"resume={run}", "train.total_frames=2400",
+    assert torch.load(run / "checkpoints" / "last.pt", weights_only=True)["counters"][
+        "updates"] == 16  # 4 batches of 400 world-steps, 4 updates each
+    # the buffer is not checkpointed: with init_random_frames=800 the resumed run first refills
+    # 800 world-steps (2 batches), then learns on the third
+    run_cli("ergn_rl.train", ["algo=dgn", *tiny, f"resume={run}", "train.total_frames=2800",
+                              "train.init_random_frames=800",
                               f"hydra.run.dir={tmp_path / 'resume'}"])
     rows = _rows(run)
     frames = [int(r["frames"]) for r in rows]
-    assert frames == sorted(frames) and frames[-1] == 2400 and frames.count(1600) == 1
+    assert frames == sorted(frames) and frames[-1] == 2800 and frames.count(1600) == 1
     ckpt = torch.load(run / "checkpoints" / "last.pt", weights_only=True)
-    assert ckpt["counters"]["frames"] == 2400 and ckpt["counters"]["updates"] > 16
+    assert ckpt["counters"]["frames"] == 2800 and ckpt["counters"]["updates"] == 16 + 2 * 4
 
 
 def _start(args, tmp_path):

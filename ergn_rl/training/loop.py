@@ -196,8 +196,10 @@ def train(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = No
             t_up = time.perf_counter()
             q_mean = batch.get(("agents", "chosen_action_value")).mean().item()  # acting time
             losses = []
-            if counters.frames >= train_cfg.init_random_frames and \
-                    len(buffer) >= train_cfg.batch_size:
+            # learning starts once the buffer holds init_random_frames world-steps: the same as
+            # the frame count on a fresh run; a resumed run (whose buffer is not checkpointed)
+            # refills that much first instead of fitting its first batches over and over
+            if len(buffer) >= max(train_cfg.init_random_frames, train_cfg.batch_size):
                 for _ in range(int(train_cfg.updates_per_batch)):
                     sample = buffer.sample().to(device)
                     if seq_len > 1:  # [n_slices, seq_len]: the LSTM runs along the slices
