@@ -87,6 +87,7 @@ def test_resume_continues_the_frame_count(tiny, tmp_path):
     run_cli("ergn_rl.train", ["algo=dgn", *tiny, f"hydra.run.dir={run}"])
     assert torch.load(run / "checkpoints" / "last.pt", weights_only=True)["counters"][
         "updates"] == 16  # 4 batches of 400 world-steps, 4 updates each
+    first_seconds = json.loads((run / "summary.json").read_text())["train_seconds"]
     # the buffer is not checkpointed: with init_random_frames=800 the resumed run first refills
     # 800 world-steps (2 batches), then learns on the third
     run_cli("ergn_rl.train", ["algo=dgn", *tiny, f"resume={run}", "train.total_frames=2800",
@@ -97,6 +98,8 @@ def test_resume_continues_the_frame_count(tiny, tmp_path):
     assert frames == sorted(frames) and frames[-1] == 2800 and frames.count(1600) == 1
     ckpt = torch.load(run / "checkpoints" / "last.pt", weights_only=True)
     assert ckpt["counters"]["frames"] == 2800 and ckpt["counters"]["updates"] == 16 + 2 * 4
+    # the summary's training time covers both processes
+    assert json.loads((run / "summary.json").read_text())["train_seconds"] > first_seconds
 
 
 def _start(args, tmp_path):

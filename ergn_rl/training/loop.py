@@ -140,11 +140,13 @@ def train(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = No
     optimizer = torch.optim.Adam(loss_module.parameters(), lr=float(train_cfg.lr),
                                  weight_decay=float(train_cfg.weight_decay))
     counters = Counters()
+    prior_seconds = 0.0  # training time of the earlier processes of a resumed run
     if ckpt is not None:
         value_net.load_state_dict(ckpt["value_net"])
         loss_module.load_state_dict(ckpt["loss"])
         optimizer.load_state_dict(ckpt["optimizer"])
         counters = Counters(**ckpt["counters"])
+        prior_seconds = _prior_seconds(ckpt, resolve_checkpoint_path(cfg.resume).parent.parent)
         set_rng_state(ckpt["rng"])
         log.info("resumed from %s at %d frames", cfg.resume, counters.frames)
 
@@ -176,7 +178,8 @@ def train(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = No
             "config": OmegaConf.to_yaml(cfg, resolve=True),
             "value_net": value_net.state_dict(), "loss": loss_module.state_dict(),
             "optimizer": optimizer.state_dict(), "epsilon": float(egreedy.eps),
-            "counters": asdict(counters), "rng": rng_state()})
+            "counters": asdict(counters), "rng": rng_state(),
+            "train_seconds": prior_seconds + time.perf_counter() - start})
 
     # --- the loop --------------------------------------------------------------------------
     start, start_frames = time.perf_counter(), counters.frames
@@ -252,7 +255,8 @@ def train(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = No
     if not stop.requested and counters.frames >= train_cfg.total_frames:
         final = checkpoint("final.pt")
     summary = {"run_dir": str(run_dir), "checkpoint": str(final), **asdict(counters),
-               "interrupted": stop.requested, "train_seconds": time.perf_counter() - start,
+               "interrupted": stop.requested,
+               "train_seconds": prior_seconds + time.perf_counter() - start,
                "collect_seconds": collect_s, "update_seconds": update_s}
     if cfg.eval.episodes and not stop.requested:
         from ergn_rl.evaluation import evaluate_policy
@@ -269,6 +273,17 @@ def train(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = No
                 logger.log_scalar(f"eval/{k}", v, step=counters.frames)
     log.info("done: %s", json.dumps({k: v for k, v in summary.items() if k != "eval"}))
     return summary
+
+
+def _prior_seconds(ckpt: dict, run_dir: Path) -> float:
+    """Training seconds before this resume: from the checkpoint, or (checkpoints written before
+    it recorded them) from the run's ``summary.json``, else 0."""
+    if "train_seconds" in ckpt:
+        return float(ckpt["train_seconds"])
+    summary = run_dir / "summary.json"
+    if summary.exists():
+        return float(json.loads(summary.read_text()).get("train_seconds", 0.0))
+    return 0.0
 
 
 def _next_multiple(frames: int, every: int) -> int:
