@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
-# Regenerates every number and figure of docs/results.md (about 75 min on a 2-core CPU).
-#   TRAIN_ONLY=1 ALGOS=dqn,dgn bash scripts/paper_results.sh DIR   trains part of the sweep
-#   bash scripts/paper_results.sh [SWEEP_DIR]      (default multirun/paper)
-# Stage 1 trains the four variants x 3 seeds; stages 2-4 only evaluate, so
-#   SKIP_TRAIN=1 bash scripts/paper_results.sh DIR   re-evaluates an existing sweep.
+# Regenerates every number and figure of docs/results.md on a 2-core CPU (the 600,000-world-step
+# sweep about 45 min, the extension to 800,000 about 25 min, selection and evaluation about 15).
+#   bash scripts/paper_results.sh [SWEEP_DIR]                          everything (default multirun/paper)
+#   EXTEND_TO=800000 bash scripts/paper_results.sh DIR                  as docs/results.md was made
+#   TRAIN_ONLY=1 ALGOS=dqn,dgn bash scripts/paper_results.sh DIR        trains part of the sweep
+#   SKIP_TRAIN=1 EXTEND_TO=800000 bash scripts/paper_results.sh DIR     continues a sweep, then evaluates
+#   SKIP_TRAIN=1 bash scripts/paper_results.sh DIR                      re-evaluates an existing sweep
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
@@ -18,6 +20,12 @@ if [ -z "${SKIP_TRAIN:-}" ]; then
   $PY -m ergn_rl.train -m hydra/launcher=local hydra.launcher.n_jobs=2 threads=1 \
     seed=0,1,2 algo="$ALGOS" train.total_frames="$FRAMES" \
     train.eps_frames=$((FRAMES / 2)) eval.episodes=0 hydra.sweep.dir="$SWEEP"
+fi
+# 1b. optional: continue every run to EXTEND_TO world-steps (two at a time), e.g. the paper's
+#     800,000 after a 600,000 sweep; the replay buffer refills before learning resumes
+if [ -n "${EXTEND_TO:-}" ]; then
+  ls -d "$SWEEP"/*_s*/ | xargs -P 2 -I{} $PY -m ergn_rl.train resume={} \
+    train.total_frames="$EXTEND_TO" threads=1 train.progress=lines
 fi
 [ -n "${TRAIN_ONLY:-}" ] && exit 0
 
