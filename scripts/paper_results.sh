@@ -60,7 +60,7 @@ PYEOF
 echo "best ERGN-LSTM run: $best"
 for spec in "uavs5 env.uavs=5" "uavs20 env.uavs=20" "size40 env.size=40"; do
   set -- $spec
-  $PY -m ergn_rl.evaluate checkpoint="$best" episodes=100 gif=false "$2" \
+  $PY -m ergn_rl.evaluate checkpoint="$best/checkpoints/best.pt" episodes=100 gif=false "$2" \
     label="ergn_lstm@$1" out_dir="$SWEEP/generalisation/$1" \
     hydra.run.dir="$SWEEP/generalisation/$1"
 done

@@ -38,10 +38,10 @@ collector:
   workers: 1
 seed: 2
 device: auto
-resume: null
+resume: /tmp/sweep/paper800/8_ergn_s2/checkpoints/last.pt
 threads: 1
 train:
-  total_frames: 600000
+  total_frames: 800000
   frames_per_batch: 1600
   init_random_frames: 8000
   buffer_size: 100000
@@ -71,6 +71,6 @@ train:
   explore_uniform: 0.3
   checkpoint_every: 100000
   log_every: 1
-  progress: auto
+  progress: lines
 eval:
   episodes: 0
