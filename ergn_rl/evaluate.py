@@ -22,7 +22,6 @@ log = logging.getLogger("ergn_rl")
 
 def load_policy(cfg: DictConfig, overrides: list[str], device):
     """``(policy, scenario, primers, label)`` for a checkpoint or a scripted ``algo``."""
-    from ergn_rl.envs import UAVExplorationEnv
     from ergn_rl.training import builders as B
     from ergn_rl.training.checkpoint import config_of, load_checkpoint
     from ergn_rl.training.config import apply_cli_overrides, validate_env_fields
@@ -33,17 +32,6 @@ def load_policy(cfg: DictConfig, overrides: list[str], device):
         env_overrides = [o for o in overrides if o.lstrip("+~").startswith("env.")]
         env_cfg = apply_cli_overrides(train_cfg, cfg, env_overrides).env
         scenario = B.env_kwargs(env_cfg)
-        probe = B.make_env(scenario, 1, device)
-        trained_dim = UAVExplorationEnv.observation_dim(**B.env_kwargs(train_cfg.env))
-        if probe.base_env.obs_dim != trained_dim:
-            raise ValueError(
-                f"invalid config: env.size={scenario['size']} / env.view_radius="
-                f"{scenario['view_radius']} give obs_dim {probe.base_env.obs_dim}, but the "
-                f"checkpoint was trained with obs_dim {trained_dim} (size {train_cfg.env.size}, "
-                f"position_bits {train_cfg.env.get('position_bits')}): the binary position code "
-                "has env.position_bits bits per coordinate (null: ceil(log2 size)), so only maps "
-                "whose coordinates fit the trained code, with the same view_radius, can reuse "
-                "it; train with env.position_bits=6 to run one policy on maps up to 64 x 64")
         policy, primers = B.make_policy_from_checkpoint(ckpt, scenario, device)
         return policy, scenario, primers, train_cfg.algo.name
     if cfg.get("algo") is None or not cfg.algo.get("scripted", False):

@@ -20,13 +20,12 @@ from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 from ergn_rl.envs import UAVExplorationEnv
 from ergn_rl.modules import AgentLSTM
 from ergn_rl.policies import make_qvalue_actor, make_value_network, value_net_primers
+from ergn_rl.policies.factory import RECURRENT_STATE_C, RECURRENT_STATE_H
 from ergn_rl.training.agent_done import AgentDone
 
 ACTION_KEY = ("agents", "action")
 EPISODE_RETURN_KEY = ("agents", "episode_reward")
 TRAJ_KEY = ("collector", "traj_ids")
-RECURRENT_STATE_H = ("agents", "recurrent_state_h")
-RECURRENT_STATE_C = ("agents", "recurrent_state_c")
 
 
 def env_kwargs(env_cfg: DictConfig | dict) -> dict:
@@ -63,12 +62,24 @@ def make_value_net_from_cfg(algo: DictConfig, obs_dim: int, device) -> torch.nn.
 
 def make_policy_from_checkpoint(ckpt: dict, scenario: dict, device="cpu") -> tuple:
     """``(greedy actor in eval mode, primers)`` from a loaded checkpoint, for ``scenario``
-    (the env kwargs it will run on; their observation size must match the trained network's)."""
+    (the env kwargs it will run on). Raises ``ValueError`` naming the fields when the scenario's
+    observation size differs from the trained network's."""
     from ergn_rl.training.checkpoint import config_of
 
-    algo = config_of(ckpt).algo
+    trained = config_of(ckpt)
     probe = make_env(scenario, 1, device)
-    value_net = make_value_net_from_cfg(algo, probe.base_env.obs_dim, device)
+    obs_dim = probe.base_env.obs_dim
+    trained_dim = UAVExplorationEnv.observation_dim(**env_kwargs(trained.env))
+    if obs_dim != trained_dim:
+        raise ValueError(
+            f"invalid config: env.size={scenario['size']} / env.view_radius="
+            f"{scenario['view_radius']} give obs_dim {obs_dim}, but the checkpoint was trained "
+            f"with obs_dim {trained_dim} (size {trained.env.size}, position_bits "
+            f"{trained.env.get('position_bits')}): the binary position code has "
+            "env.position_bits bits per coordinate (null: ceil(log2 size)), so only maps whose "
+            "coordinates fit the trained code, with the same view_radius, can reuse it; train "
+            "with env.position_bits=6 to run one policy on maps up to 64 x 64")
+    value_net = make_value_net_from_cfg(trained.algo, obs_dim, device)
     value_net.load_state_dict(ckpt["value_net"])
     policy = make_qvalue_actor(value_net, probe.full_action_spec_unbatched.to(device))
     return policy.eval(), tuple(value_net_primers(value_net, probe.base_env.n_agents))

@@ -8,7 +8,9 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig
 
-LEARNED_VARIANTS = ("dqn", "dgn", "ergn", "ergn_lstm")
+from ergn_rl.policies.factory import LSTM_CELLS, LSTM_POSITIONS
+from ergn_rl.policies.factory import VARIANTS as LEARNED_VARIANTS
+
 SCRIPTED_POLICIES = ("random", "frontier")
 
 
@@ -51,9 +53,9 @@ def validate_algo(algo: DictConfig) -> None:
     q_hidden = list(algo.get("q_hidden") or [])
     _check(all(_is_int(h) and h >= 1 for h in q_hidden), "algo.q_hidden",
            "a list of integers >= 1", q_hidden)
-    _check(algo.get("lstm_position") in ("after_gat", "before_gat"), "algo.lstm_position",
-           "after_gat | before_gat", algo.get("lstm_position"))
-    _check(algo.get("lstm_cell", "raw") in ("tanh", "raw"), "algo.lstm_cell", "tanh | raw",
+    _check(algo.get("lstm_position") in LSTM_POSITIONS, "algo.lstm_position",
+           " | ".join(LSTM_POSITIONS), algo.get("lstm_position"))
+    _check(algo.get("lstm_cell", "raw") in LSTM_CELLS, "algo.lstm_cell", " | ".join(LSTM_CELLS),
            algo.get("lstm_cell"))
     _check(isinstance(algo.get("dueling", False), bool), "algo.dueling", "true | false",
            algo.get("dueling"))
