@@ -333,3 +333,23 @@ def test_guided_exploration_takes_the_guides_actions_when_eps_is_one():
     guided.eps.fill_(1.0)
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         assert guided(td.clone())["agents", "action"].tolist() == [[1, 1, 1]]
+
+
+def test_partner_bonus_pays_healthy_uavs_with_a_healthy_partner_in_rescue_range():
+    # UAV 0 and 1 side by side (rescue range 1), 2 diagonal to 1 (distance sqrt 2: out of range),
+    # 3 on 0's cell but faulty: only 0 and 1 are paired; a faulty partner never counts
+    pos = torch.tensor([[[0, 0], [1, 0], [2, 1], [0, 0]]])
+    status = torch.tensor([[True, True, True, False]])
+    td = TensorDict({"repaired": torch.tensor([[0]]),
+                     "next": {"done": torch.zeros(1, 1, dtype=torch.bool),
+                              "terminated": torch.zeros(1, 1, dtype=torch.bool),
+                              "repaired": torch.tensor([[0]]),
+                              "agents": TensorDict({"reward": torch.zeros(1, 4, 1),
+                                                    "position": pos, "status": status},
+                                                   [1, 4])}}, [1])
+    out = AgentDone(1.0, partner_bonus=3.0, rescue_d2=1)(td.clone())["next", "agents",
+                                                                       "train_reward"]
+    torch.testing.assert_close(out, torch.tensor([[[3.0], [3.0], [0.0], [0.0]]]))
+    wide = AgentDone(1.0, partner_bonus=3.0, rescue_d2=2)(td.clone())["next", "agents",
+                                                                        "train_reward"]
+    torch.testing.assert_close(wide, torch.tensor([[[3.0], [3.0], [3.0], [0.0]]]))

@@ -6,10 +6,15 @@ The TD target also reads a *training reward*, derived here from the environment'
 (which is logged unchanged):
 
     r'_i = r_i - (1 - global_weight) * (explored - L*L) / global_scale
-    train_reward_i = scale * ((1 - team) * r'_i + team * mean_j r'_j + rescue_bonus * new_repairs)
+    train_reward_i = scale * ((1 - team) * r'_i + team * mean_j r'_j + rescue_bonus * new_repairs
+                              + partner_bonus * paired_i)
 
 ``team`` mixes each UAV's reward with the swarm's mean (so a rescuer shares the rescued UAV's
 later discoveries) and ``rescue_bonus`` pays every UAV of a world for each repair event in it.
+``paired_i`` is 1 when UAV i is healthy after the step and another healthy UAV is within
+``rescue_range`` of it (squared distance ``<= rescue_d2``), i.e. a partner that would rescue it
+at once if it ran dry: ``partner_bonus`` is a dense signal for the side-by-side pairs that keep a
+swarm alive, where ``rescue_bonus`` only pays at the (rare, delayed) repair itself.
 ``global_weight`` scales the paper's global term (eq. 2), the same for every UAV and every
 action: below 1 it shrinks the part of the Q-values that no action changes. With ``team=0,
 rescue_bonus=0, global_weight=1`` the target is the paper's per-UAV reward (times ``scale``).
@@ -20,11 +25,13 @@ rescue_bonus=0, global_weight=1`` the target is the paper's per-UAV reward (time
 | [*B, 1]                                | [*B, N, 1]                                    |
 | ``("next", "agents", "reward")``         | ``("next", "agents", "train_reward")``          |
 | ``"repaired"``, ``("next", "repaired")`` |                                               |
+| ``("next", "agents", "position" / "status")`` (partner_bonus) |                      |
 | ``("next", "coverage")`` (global_weight)|                                               |
 """
 
 from __future__ import annotations
 
+import torch
 from tensordict import TensorDictBase
 
 
@@ -36,6 +43,9 @@ class AgentDone:
         team: weight in ``[0, 1]`` of the swarm-mean reward in each UAV's training reward.
         rescue_bonus: reward (environment units) given to every UAV per repair event.
         global_weight: weight of the global term ``(explored - cells) / global_scale``.
+        partner_bonus: reward (environment units) per step to each healthy UAV with a healthy
+            partner within rescue range.
+        rescue_d2: the rescue range as a squared integer distance (``floor(rescue_range**2)``).
         cells, global_scale: the scenario's ``L*L`` and ``global_scale`` (read when
             ``global_weight != 1``).
 
@@ -53,13 +63,16 @@ class AgentDone:
 
     def __init__(self, reward_scale: float = 1.0, team: float = 0.0,
                  rescue_bonus: float = 0.0, global_weight: float = 1.0, cells: int = 900,
-                 global_scale: float = 100.0) -> None:
+                 global_scale: float = 100.0, partner_bonus: float = 0.0,
+                 rescue_d2: int = 1) -> None:
         self.reward_scale = float(reward_scale)
         self.global_weight = float(global_weight)
         self.cells = int(cells)
         self.global_scale = float(global_scale)
         self.team = float(team)
         self.rescue_bonus = float(rescue_bonus)
+        self.partner_bonus = float(partner_bonus)
+        self.rescue_d2 = int(rescue_d2)
 
     def __call__(self, td: TensorDictBase) -> TensorDictBase:
         nxt = td.get("next")
@@ -77,5 +90,17 @@ class AgentDone:
         if self.rescue_bonus:
             new_repairs = (nxt.get("repaired") - td.get("repaired")).clamp_min(0)  # [*B, 1]
             reward = reward + self.rescue_bonus * new_repairs.unsqueeze(-2).to(reward.dtype)
+        if self.partner_bonus:
+            reward = reward + self.partner_bonus * self.paired(nxt).unsqueeze(-1).to(reward.dtype)
         agents.set("train_reward", reward * self.reward_scale)
         return td
+
+    def paired(self, state: TensorDictBase) -> torch.Tensor:
+        """bool ``[*B, N]``: healthy with another healthy UAV within rescue range."""
+        pos = state.get(("agents", "position"))
+        healthy = state.get(("agents", "status"))
+        d2 = (pos.unsqueeze(-2) - pos.unsqueeze(-3)).pow(2).sum(-1)  # [*B, N, N]
+        n = healthy.shape[-1]
+        not_self = ~torch.eye(n, dtype=torch.bool, device=healthy.device)
+        near = (d2 <= self.rescue_d2) & not_self & healthy.unsqueeze(-2)
+        return healthy & near.any(-1)

@@ -4,6 +4,7 @@ worker process (``MultiSyncCollector``) or another project can rebuild the same 
 from __future__ import annotations
 
 import functools
+import math
 from pathlib import Path
 
 import torch
@@ -213,7 +214,8 @@ def make_postproc(train: DictConfig, env: DictConfig) -> AgentDone:
     """Per-agent done flags and the TD-target reward (see :class:`AgentDone`)."""
     return AgentDone(train.reward_scale, team=train.team_reward, rescue_bonus=train.rescue_bonus,
                      global_weight=train.global_weight, cells=int(env.size) ** 2,
-                     global_scale=float(env.global_scale))
+                     global_scale=float(env.global_scale), partner_bonus=train.partner_bonus,
+                     rescue_d2=math.floor(float(env.rescue_range) ** 2))
 
 
 def make_collector(cfg: DictConfig, env, explore_policy, frames: int, primers: tuple, device):

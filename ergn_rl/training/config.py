@@ -92,6 +92,8 @@ def validate_train(train: DictConfig) -> None:
            "a number in [0, 1]", train.team_reward)
     _check(_is_num(train.rescue_bonus) and train.rescue_bonus >= 0, "train.rescue_bonus",
            "a number >= 0", train.rescue_bonus)
+    _check(_is_num(train.partner_bonus) and train.partner_bonus >= 0, "train.partner_bonus",
+           "a number >= 0", train.partner_bonus)
     _check(_is_num(train.global_weight) and 0 <= train.global_weight <= 1, "train.global_weight",
            "a number in [0, 1]", train.global_weight)
     _check(train.explore_policy in ("random", "frontier"), "train.explore_policy",
