@@ -40,6 +40,8 @@ train:
   rescue_bonus: 20.0       # TD-target bonus to every UAV per repair event (env reward units)
   partner_bonus: 0.0       # TD-target bonus per step to each healthy UAV with a healthy partner
                            # within rescue range (a dense signal for rescue pairs)
+  rescuer_bonus: 0.0       # TD-target bonus to a rescuer per UAV it repaired this step
+  strand_penalty: 0.0      # TD-target penalty to a UAV that ran dry and was not repaired
   global_weight: 1.0       # weight of the global term (explored - L*L) / global_scale in the TD target
   eps_init: 0.9            # epsilon at the start (paper eq. 20-21)
   eps_end: 0.05            # epsilon floor

@@ -353,3 +353,23 @@ def test_partner_bonus_pays_healthy_uavs_with_a_healthy_partner_in_rescue_range(
     wide = AgentDone(1.0, partner_bonus=3.0, rescue_d2=2)(td.clone())["next", "agents",
                                                                         "train_reward"]
     torch.testing.assert_close(wide, torch.tensor([[[3.0], [3.0], [3.0], [0.0]]]))
+
+
+def test_rescue_credit_goes_to_the_rescuer_and_the_penalty_to_a_uav_stranded_alone():
+    # before the step: 0 healthy (energy 5), 1 faulty, 2 about to run dry (energy 1) far away,
+    # 3 about to run dry next to 0. After: 0 repaired 1 and 3 (both within range), 2 stranded
+    before = TensorDict({"energy": torch.tensor([[5, 0, 1, 1]]),
+                         "status": torch.tensor([[True, False, True, True]])}, [1, 4])
+    after = TensorDict({"reward": torch.zeros(1, 4, 1),
+                        "position": torch.tensor([[[3, 3], [3, 4], [9, 9], [2, 3]]]),
+                        "status": torch.tensor([[True, True, False, True]]),
+                        "energy": torch.tensor([[4, 20, 0, 20]])}, [1, 4])
+    td = TensorDict({"repaired": torch.tensor([[0]]), "agents": before,
+                     "next": {"done": torch.zeros(1, 1, dtype=torch.bool),
+                              "terminated": torch.zeros(1, 1, dtype=torch.bool),
+                              "repaired": torch.tensor([[2]]), "agents": after}}, [1])
+    done = AgentDone(1.0, rescuer_bonus=10.0, strand_penalty=7.0, rescue_d2=1, energy_cost=1)
+    rescues, stranded = done.rescue_credit(td)
+    assert rescues.tolist() == [[2, 0, 0, 0]] and stranded.tolist() == [[False, False, True, False]]
+    out = done(td)["next", "agents", "train_reward"]
+    torch.testing.assert_close(out, torch.tensor([[[20.0], [0.0], [-7.0], [0.0]]]))

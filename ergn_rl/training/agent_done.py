@@ -7,7 +7,8 @@ The TD target also reads a *training reward*, derived here from the environment'
 
     r'_i = r_i - (1 - global_weight) * (explored - L*L) / global_scale
     train_reward_i = scale * ((1 - team) * r'_i + team * mean_j r'_j + rescue_bonus * new_repairs
-                              + partner_bonus * paired_i)
+                              + partner_bonus * paired_i + rescuer_bonus * rescues_i
+                              - strand_penalty * stranded_i)
 
 ``team`` mixes each UAV's reward with the swarm's mean (so a rescuer shares the rescued UAV's
 later discoveries) and ``rescue_bonus`` pays every UAV of a world for each repair event in it.
@@ -15,6 +16,11 @@ later discoveries) and ``rescue_bonus`` pays every UAV of a world for each repai
 ``rescue_range`` of it (squared distance ``<= rescue_d2``), i.e. a partner that would rescue it
 at once if it ran dry: ``partner_bonus`` is a dense signal for the side-by-side pairs that keep a
 swarm alive, where ``rescue_bonus`` only pays at the (rare, delayed) repair itself.
+The last two terms give a repair's credit to the UAVs whose actions made it: ``rescues_i`` counts
+the UAVs repaired this step within rescue range of UAV i (a rescuer: healthy after spending), and
+``stranded_i`` is 1 when UAV i ran dry this step and nobody repaired it (a fault far from help,
+usually for good: the learned swarms lose most UAVs that way in the first wave, steps 20-40).
+A repaired UAV is one healthy after the step whose energy before it was ``<= energy_cost``.
 ``global_weight`` scales the paper's global term (eq. 2), the same for every UAV and every
 action: below 1 it shrinks the part of the Q-values that no action changes. With ``team=0,
 rescue_bonus=0, global_weight=1`` the target is the paper's per-UAV reward (times ``scale``).
@@ -25,7 +31,8 @@ rescue_bonus=0, global_weight=1`` the target is the paper's per-UAV reward (time
 | [*B, 1]                                | [*B, N, 1]                                    |
 | ``("next", "agents", "reward")``         | ``("next", "agents", "train_reward")``          |
 | ``"repaired"``, ``("next", "repaired")`` |                                               |
-| ``("next", "agents", "position" / "status")`` (partner_bonus) |                      |
+| ``("next", "agents", "position" / "status")`` (partner, rescuer, strand) |           |
+| ``("agents", "energy")`` (before the step: rescuer, strand) |                          |
 | ``("next", "coverage")`` (global_weight)|                                               |
 """
 
@@ -45,7 +52,10 @@ class AgentDone:
         global_weight: weight of the global term ``(explored - cells) / global_scale``.
         partner_bonus: reward (environment units) per step to each healthy UAV with a healthy
             partner within rescue range.
+        rescuer_bonus: reward (environment units) to a rescuer per UAV it repaired this step.
+        strand_penalty: penalty (environment units) to a UAV that ran dry unrepaired.
         rescue_d2: the rescue range as a squared integer distance (``floor(rescue_range**2)``).
+        energy_cost: the scenario's energy spent per step (tells who ran dry).
         cells, global_scale: the scenario's ``L*L`` and ``global_scale`` (read when
             ``global_weight != 1``).
 
@@ -64,7 +74,8 @@ class AgentDone:
     def __init__(self, reward_scale: float = 1.0, team: float = 0.0,
                  rescue_bonus: float = 0.0, global_weight: float = 1.0, cells: int = 900,
                  global_scale: float = 100.0, partner_bonus: float = 0.0,
-                 rescue_d2: int = 1) -> None:
+                 rescuer_bonus: float = 0.0, strand_penalty: float = 0.0,
+                 rescue_d2: int = 1, energy_cost: int = 1) -> None:
         self.reward_scale = float(reward_scale)
         self.global_weight = float(global_weight)
         self.cells = int(cells)
@@ -72,7 +83,10 @@ class AgentDone:
         self.team = float(team)
         self.rescue_bonus = float(rescue_bonus)
         self.partner_bonus = float(partner_bonus)
+        self.rescuer_bonus = float(rescuer_bonus)
+        self.strand_penalty = float(strand_penalty)
         self.rescue_d2 = int(rescue_d2)
+        self.energy_cost = int(energy_cost)
 
     def __call__(self, td: TensorDictBase) -> TensorDictBase:
         nxt = td.get("next")
@@ -92,15 +106,33 @@ class AgentDone:
             reward = reward + self.rescue_bonus * new_repairs.unsqueeze(-2).to(reward.dtype)
         if self.partner_bonus:
             reward = reward + self.partner_bonus * self.paired(nxt).unsqueeze(-1).to(reward.dtype)
+        if self.rescuer_bonus or self.strand_penalty:
+            rescues, stranded = self.rescue_credit(td)
+            reward = (reward + self.rescuer_bonus * rescues.unsqueeze(-1).to(reward.dtype)
+                      - self.strand_penalty * stranded.unsqueeze(-1).to(reward.dtype))
         agents.set("train_reward", reward * self.reward_scale)
         return td
 
+    def in_range(self, state: TensorDictBase) -> torch.Tensor:
+        """bool ``[*B, N, N]``: UAVs i != j within rescue range of each other."""
+        pos = state.get(("agents", "position"))
+        d2 = (pos.unsqueeze(-2) - pos.unsqueeze(-3)).pow(2).sum(-1)
+        n = pos.shape[-2]
+        return (d2 <= self.rescue_d2) & ~torch.eye(n, dtype=torch.bool, device=pos.device)
+
     def paired(self, state: TensorDictBase) -> torch.Tensor:
         """bool ``[*B, N]``: healthy with another healthy UAV within rescue range."""
-        pos = state.get(("agents", "position"))
         healthy = state.get(("agents", "status"))
-        d2 = (pos.unsqueeze(-2) - pos.unsqueeze(-3)).pow(2).sum(-1)  # [*B, N, N]
-        n = healthy.shape[-1]
-        not_self = ~torch.eye(n, dtype=torch.bool, device=healthy.device)
-        near = (d2 <= self.rescue_d2) & not_self & healthy.unsqueeze(-2)
-        return healthy & near.any(-1)
+        return healthy & (self.in_range(state) & healthy.unsqueeze(-2)).any(-1)
+
+    def rescue_credit(self, td: TensorDictBase) -> tuple:
+        """``(rescues, stranded)`` ``[*B, N]``: UAVs each one repaired this step (long), and
+        whether it ran dry unrepaired (bool)."""
+        nxt = td.get("next")
+        low = td.get(("agents", "energy")) <= self.energy_cost  # dry after spending, or faulty
+        healthy = nxt.get(("agents", "status"))
+        repaired = healthy & low
+        rescuer = healthy & ~low
+        rescues = (self.in_range(nxt) & repaired.unsqueeze(-2)).sum(-1) * rescuer
+        ran_dry = low & td.get(("agents", "status"))
+        return rescues, ran_dry & ~healthy

@@ -215,7 +215,9 @@ def make_postproc(train: DictConfig, env: DictConfig) -> AgentDone:
     return AgentDone(train.reward_scale, team=train.team_reward, rescue_bonus=train.rescue_bonus,
                      global_weight=train.global_weight, cells=int(env.size) ** 2,
                      global_scale=float(env.global_scale), partner_bonus=train.partner_bonus,
-                     rescue_d2=math.floor(float(env.rescue_range) ** 2))
+                     rescuer_bonus=train.rescuer_bonus, strand_penalty=train.strand_penalty,
+                     rescue_d2=math.floor(float(env.rescue_range) ** 2),
+                     energy_cost=int(env.energy_cost))
 
 
 def make_collector(cfg: DictConfig, env, explore_policy, frames: int, primers: tuple, device):

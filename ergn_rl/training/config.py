@@ -94,6 +94,9 @@ def validate_train(train: DictConfig) -> None:
            "a number >= 0", train.rescue_bonus)
     _check(_is_num(train.partner_bonus) and train.partner_bonus >= 0, "train.partner_bonus",
            "a number >= 0", train.partner_bonus)
+    for field in ("rescuer_bonus", "strand_penalty"):
+        v = train.get(field)
+        _check(_is_num(v) and v >= 0, f"train.{field}", "a number >= 0", v)
     _check(_is_num(train.global_weight) and 0 <= train.global_weight <= 1, "train.global_weight",
            "a number in [0, 1]", train.global_weight)
     _check(train.explore_policy in ("random", "frontier"), "train.explore_policy",
