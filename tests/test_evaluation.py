@@ -59,3 +59,18 @@ def test_evaluation_curve_is_monotone_and_bounded():
     assert (curve[:, 1:] - curve[:, :-1] <= 3).all()  # at most N new cells per step
     s = res.summary()
     assert s["episodes"] == 5 and 0 <= s["full_fraction"] <= 1
+
+
+def test_healthy_curve_counts_the_uavs_alive_after_each_step():
+    from tensordict.nn import TensorDictModule
+
+    hover = TensorDictModule(lambda s: torch.full(s.shape, 4), [("agents", "status")],
+                             [("agents", "action")])
+    # every UAV starts with energy 3 and hovers: alive at reset and after steps 1-2, dry at 3
+    # (they run dry together, so none is a rescuer: rescuers must be healthy after spending)
+    result = evaluate_policy(hover, dict(SMALL, max_steps=10, energy_init=[3, 3]), episodes=2,
+                             seed=0)
+    assert result.healthy_curve.shape == (2, 11)
+    assert result.healthy_curve[0].tolist() == [3, 3, 3, 0] + [0] * 7
+    s = result.summary()
+    assert s["healthy_final_mean"] == 0.0 and s["faults_mean"] == 3.0

@@ -15,6 +15,8 @@ TABLE_ROWS = (("coverage_final", "explored cells at the last step"),
               ("full_step", "step with the whole map explored (where it was)"),
               ("repaired", "repaired UAVs per episode"),
               ("faults", "faults per episode"),
+              ("healthy_100", "healthy UAVs at step 100"),
+              ("healthy_final", "healthy UAVs at the last step"),
               ("episode_return", "return per UAV"))
 
 
@@ -24,6 +26,8 @@ def format_table(summary: dict, title: str = "") -> str:
     lines.append(f"{'metric':<48} {'mean':>9} {'std':>9} {'95% CI':>9}")
     for key, label in TABLE_ROWS:
         m, s, c = (summary.get(f"{key}_{x}") for x in ("mean", "std", "ci95"))
+        if m is None:  # a summary without this metric (older runs)
+            continue
         lines.append(f"{label:<48} {m:>9.2f} {s:>9.2f} {c:>9.2f}")
     lines.append(f"{'episodes with the whole map explored':<48} "
                  f"{100 * summary['full_fraction']:>8.0f}%   (of {summary['episodes']})")

@@ -21,6 +21,7 @@ class EvalResult:
     | faults          | [E]             | fault events in the episode                       |
     | episode_return  | [E]             | mean per-UAV return until the episode ended       |
     | full_step       | [E]             | first step with every cell explored (-1: never)   |
+    | healthy_curve   | [E, T + 1]      | healthy UAVs after each step (column 0: reset)    |
     """
 
     coverage_curve: torch.Tensor
@@ -29,6 +30,7 @@ class EvalResult:
     episode_return: torch.Tensor
     full_step: torch.Tensor
     cells: int
+    healthy_curve: torch.Tensor | None = None
     frames: list = field(default_factory=list)
 
     def coverage_at(self, step: int) -> torch.Tensor:
@@ -42,6 +44,9 @@ class EvalResult:
         metrics = {"coverage_final": self.coverage_at(last), "coverage_100": self.coverage_at(100),
                    "repaired": self.repaired.float(), "faults": self.faults.float(),
                    "episode_return": self.episode_return.float(), "full_step": reached}
+        if self.healthy_curve is not None:
+            h = self.healthy_curve.float()
+            metrics.update(healthy_final=h[:, last], healthy_100=h[:, min(100, last)])
         for name, values in metrics.items():
             for stat, v in mean_ci(values.tolist()).items():
                 if stat != "n":
@@ -66,6 +71,7 @@ def evaluate_policy(policy, scenario: dict, episodes: int = 100, seed: int = 0,
     steps = int(max_steps or env.base_env.config.max_steps)
     td = env.reset()
     curve = [td.get("coverage").squeeze(-1)]
+    healthy = [td.get(("agents", "status")).sum(-1)]
     finished = torch.zeros(episodes, dtype=torch.bool, device=td.device)
     ret = torch.zeros(episodes, device=td.device)
     repaired = torch.zeros(episodes, dtype=torch.long, device=td.device)
@@ -80,6 +86,7 @@ def evaluate_policy(policy, scenario: dict, episodes: int = 100, seed: int = 0,
             repaired = torch.where(active, nxt.get("repaired").squeeze(-1), repaired)
             faults = torch.where(active, nxt.get("faults").squeeze(-1), faults)
             curve.append(torch.where(active, nxt.get("coverage").squeeze(-1), curve[-1]))
+            healthy.append(torch.where(active, nxt.get(("agents", "status")).sum(-1), healthy[-1]))
             finished |= nxt.get("done").squeeze(-1)
             if gif_world is not None and bool(active[gif_world]) and (
                     t % gif_every == 0 or t == steps or bool(finished[gif_world])):
@@ -88,15 +95,20 @@ def evaluate_policy(policy, scenario: dict, episodes: int = 100, seed: int = 0,
             if bool(finished.all()):
                 break
     cells = env.base_env.size ** 2
-    curve_t = torch.stack(curve, dim=1).cpu()
-    if curve_t.shape[1] < steps + 1:  # every world finished early: pad with final coverage
-        pad = curve_t[:, -1:].expand(-1, steps + 1 - curve_t.shape[1])
-        curve_t = torch.cat([curve_t, pad], dim=1)
+    curve_t, healthy_t = (_pad(torch.stack(c, dim=1).cpu(), steps + 1) for c in (curve, healthy))
     full = curve_t >= cells
     full_step = torch.where(full.any(1), full.float().argmax(1), torch.full_like(full[:, 0], -1,
                                                                                dtype=torch.long))
     result = EvalResult(coverage_curve=curve_t, repaired=repaired.cpu(),
                         faults=faults.cpu(), episode_return=ret.cpu(),
-                        full_step=full_step.long(), cells=cells, frames=frames)
+                        full_step=full_step.long(), cells=cells, healthy_curve=healthy_t,
+                        frames=frames)
     env.close()
     return result
+
+
+def _pad(curve: torch.Tensor, length: int) -> torch.Tensor:
+    """Extend ``[E, T']`` to ``[E, length]`` with its last column (every world ended early)."""
+    if curve.shape[1] >= length:
+        return curve
+    return torch.cat([curve, curve[:, -1:].expand(-1, length - curve.shape[1])], dim=1)
