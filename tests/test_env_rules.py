@@ -304,3 +304,22 @@ def test_position_bits_pad_the_binary_code_and_must_fit_the_map():
     assert UAVExplorationEnv(size=40, uavs=2, position_bits=6).obs_dim == env.obs_dim
     with pytest.raises(ValueError, match=r"position_bits must be >= 6 .*size=40"):
         UAVExplorationEnv(size=40, position_bits=5)
+
+
+def test_beacons_point_to_the_nearest_healthy_and_faulty_uav_in_reach():
+    # reach 5: UAV 1 (faulty) is exactly 5 from UAV 0 (3-4-5), UAV 2 is 10 away from 0 and
+    # sqrt(65) from 1; UAV 3 (healthy) shares UAV 2's cell. Reach is Euclidean and inclusive
+    env, td = make([[0, 0], [3, 4], [10, 0], [10, 0]], [10, 0, 10, 10], size=30,
+                   beacon_radius=5)
+    assert env.obs_dim == 59 + 6 == UAVExplorationEnv.observation_dim(beacon_radius=5)
+    assert env.observation_layout[-1] == ("beacons", 59, 65)
+    b = td["agents", "observation"][:, 59:].tolist()
+    assert b[0] == pytest.approx([0, 0, 0, 0.6, 0.8, 1])  # no healthy in reach; faulty 1
+    assert b[1] == pytest.approx([-0.6, -0.8, 1, 0, 0, 0])  # healthy 0; a faulty UAV sees too
+    assert b[2] == pytest.approx([0, 0, 1, 0, 0, 0])  # healthy 3 on its own cell
+    assert b[3] == pytest.approx([0, 0, 1, 0, 0, 0])
+    # the beacons follow the state: UAV 0 moves right to (1, 0), faulty 1 is now at (2, 4)
+    td = env.step(td.set(("agents", "action"), torch.tensor([3, 4, 4, 4])))
+    b = td["next", "agents", "observation"][:, 59:]
+    torch.testing.assert_close(b[0], torch.tensor([0, 0, 0, 0.4, 0.8, 1]))
+    torch.testing.assert_close(b[1], torch.tensor([-0.4, -0.8, 1, 0, 0, 0]))

@@ -101,12 +101,14 @@ def _as_position_bits(size: int, value) -> int:
 
 
 def observation_dim(size: int = 30, view_radius: int = 1, position_bits: int | None = None,
-                    **_) -> int:
-    """Length of one UAV's observation for this configuration (59 at the defaults)."""
+                    beacon_radius: int = 0, **_) -> int:
+    """Length of one UAV's observation for this configuration (59 at the defaults; 6 more with
+    the beacons on)."""
     size = _as_int("size", size, low=1)
     view_radius = _as_int("view_radius", view_radius, low=0)
     bits = _as_position_bits(size, position_bits)
-    return 2 + 2 * bits + (2 * view_radius + 1) ** 2 + 2 * 17 + 4
+    beacons = 6 if _as_int("beacon_radius", beacon_radius, low=0) > 0 else 0
+    return 2 + 2 * bits + (2 * view_radius + 1) ** 2 + 2 * 17 + 4 + beacons
 
 
 @dataclass(frozen=True)
@@ -133,6 +135,7 @@ class EnvConfig:
     batch_size: torch.Size
     comm_d2: int
     rescue_d2: int
+    beacon_radius: int = 0
 
     @property
     def n_cells(self) -> int:
@@ -149,7 +152,8 @@ class EnvConfig:
 
     @property
     def obs_dim(self) -> int:
-        return observation_dim(self.size, self.view_radius, self.position_bits)
+        return observation_dim(self.size, self.view_radius, self.position_bits,
+                               self.beacon_radius)
 
     @property
     def bits(self) -> int:
@@ -206,6 +210,7 @@ def validate_config(
     sense_radius=5,
     batch_size=(),
     position_bits=None,
+    beacon_radius=0,
 ) -> EnvConfig:
     """Check every field; returns an :class:`EnvConfig` or raises ``ValueError``."""
     size = _as_int("size", size, low=1)
@@ -223,6 +228,7 @@ def validate_config(
     global_scale = _as_real("global_scale", global_scale, strict=True)
     view_radius = _as_int("view_radius", view_radius, low=0)
     sense_radius = _as_int("sense_radius", sense_radius, low=0)
+    beacon_radius = _as_int("beacon_radius", beacon_radius, low=0)
     bits = _as_position_bits(size, position_bits)
     batch_size = _as_batch_size(batch_size)
     cap = 2 * n_cells + 1  # above any squared distance on the map
@@ -233,4 +239,5 @@ def validate_config(
         barrier_penalty=barrier_penalty, global_scale=global_scale, view_radius=view_radius,
         sense_radius=sense_radius, position_bits=bits, batch_size=batch_size,
         comm_d2=_sq_threshold(comm_range, cap), rescue_d2=_sq_threshold(rescue_range, cap),
+        beacon_radius=beacon_radius,
     )

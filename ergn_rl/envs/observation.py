@@ -25,7 +25,16 @@ frontier        4                       fraction of unexplored cells in 4 rectan
                                         clipped to the map (0 when empty): north ``x-R..x+R,
                                         y+1..y+R``; south ``x-R..x+R, y-R..y-1``; west
                                         ``x-R..x-1, y-R..y+R``; east ``x+1..x+R, y-R..y+R``
+beacons         6 (0 when               with ``beacon_radius = Rb > 0``: the offset to the nearest
+                beacon_radius = 0)      healthy other UAV within Euclidean distance ``Rb`` as
+                                        ``dx / Rb, dy / Rb`` and 1 (found), else ``0, 0, 0``;
+                                        then the same for the nearest faulty other UAV (ties:
+                                        the lower index)
 ==============  ======================  =========================================================
+
+The beacons reach past ``comm_range``: a faulty UAV out of everyone's communication range is
+otherwise invisible, so a swarm cannot learn to return to the UAVs it lost (the frontier explorer,
+which sees the whole map, rescues most of its faults that way).
 
 ``dx``/``dy`` are the other UAV's (or the cell's) coordinates minus this UAV's. North is ``y + 1``
 (action 0). The frontier reads a summed-area table of the unexplored map that the environment
@@ -58,6 +67,8 @@ def observation_layout(cfg: EnvConfig) -> list[tuple[str, int, int]]:
     p = (2 * cfg.view_radius + 1) ** 2
     parts = [("energy", 1), ("status", 1), ("x_bits", b), ("y_bits", b), ("patch", p),
              ("healthy_neighbours", PER_STATUS), ("faulty_neighbours", PER_STATUS), ("frontier", 4)]
+    if cfg.beacon_radius > 0:
+        parts.append(("beacons", 6))
     out, start = [], 0
     for name, n in parts:
         out.append((name, start, start + n))
@@ -172,6 +183,9 @@ class ObservationTables:
         self.pair_code = torch.cat([direction + RESCUER * near, direction]).to(torch.uint8)
         self.pair_code = self.pair_code.to(device)
         self.frontier = cfg.sense_radius > 0  # else the frontier features are 0
+        self.xy = torch.stack([xs, ys], 1).to(device)  # [C, 2] (x, y)
+        self.beacon_radius = cfg.beacon_radius
+        self.beacon_d2 = cfg.beacon_radius ** 2
 
 
 class ObservationBuilder:
@@ -188,6 +202,7 @@ class ObservationBuilder:
         self.p = lay["patch"][1] - lay["patch"][0]
         self.c0 = lay["healthy_neighbours"][0]
         self.f0 = lay["frontier"][0]
+        self.b0 = lay["beacons"][0] if "beacons" in lay else None
         assert self.f0 == self.c0 + N_BUCKETS  # the dump column of the counts is frontier's first
         i64 = torch.int64
         self.rel = torch.empty(self.W, n, n, dtype=torch.int32, device=device)
@@ -244,7 +259,29 @@ class ObservationBuilder:
             corners = t.frontier_corners.index_select(0, cell).view(W, N * 12)
             vals = torch.gather(sat.view(W, self.sat_w), 1, corners).view(m, 12)
             front = torch.mm(vals, t.frontier_sign)
-            obs[:, self.f0:].copy_(front.mul_(t.frontier_inv_area.index_select(0, cell)))
+            front.mul_(t.frontier_inv_area.index_select(0, cell))
+            obs[:, self.f0: self.f0 + 4].copy_(front)
         else:
-            obs[:, self.f0:].zero_()
+            obs[:, self.f0: self.f0 + 4].zero_()
+        if self.b0 is not None:
+            obs[:, self.b0:].copy_(self.beacons(cell, status))
         return obs
+
+    def beacons(self, cell: torch.Tensor, status: torch.Tensor) -> torch.Tensor:
+        """``[W*N, 6]``: offset / Rb and a found flag to the nearest healthy, then the nearest
+        faulty, other UAV within ``beacon_radius`` (zeros when there is none)."""
+        t, W, N = self.t, self.W, self.N
+        xy = t.xy.index_select(0, cell).view(W, N, 2)
+        delta = xy.unsqueeze(1) - xy.unsqueeze(2)  # [W, N(i), N(j), 2]: j minus i
+        d2 = delta.pow(2).sum(-1)
+        reach = (d2 <= t.beacon_d2) & ~torch.eye(N, dtype=torch.bool, device=cell.device)
+        healthy = status.view(W, 1, N)
+        out = []
+        for group in (healthy, ~healthy):
+            mask = reach & group
+            key = torch.where(mask, d2, t.beacon_d2 + 1)
+            nearest = key.argmin(-1, keepdim=True)  # [W, N, 1]: first minimum
+            off = torch.gather(delta, 2, nearest.unsqueeze(-1).expand(W, N, 1, 2)).squeeze(2)
+            found = mask.any(-1, keepdim=True)
+            out += [off.float().mul_(1.0 / t.beacon_radius) * found, found.float()]
+        return torch.cat(out, -1).view(W * N, 6)

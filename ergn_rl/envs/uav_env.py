@@ -49,6 +49,8 @@ class UAVExplorationEnv(EnvBase):
             scenario fields of ``SCENARIO.md`` with its defaults.
         view_radius: radius of the explored-map patch in the observation (``(2v+1)^2`` values).
         sense_radius: reach of the four frontier rectangles in the observation.
+        beacon_radius: reach (Euclidean) of the two beacons in the observation, the offsets to
+            the nearest healthy and the nearest faulty other UAV (0: no beacons).
         position_bits: bits of the binary x and y codes (``None``: ``ceil(log2 size)``). A larger
             value lets one policy run on larger maps (6 bits: up to 64 x 64).
         batch_size: the worlds stepped together: ``()``, an int, or a sequence of ints.
@@ -100,6 +102,7 @@ class UAVExplorationEnv(EnvBase):
         view_radius: int = 1,
         sense_radius: int = 5,
         position_bits: int | None = None,
+        beacon_radius: int = 0,
         batch_size=(),
         device="cpu",
         seed: int | None = None,
@@ -111,7 +114,7 @@ class UAVExplorationEnv(EnvBase):
             rescue_range=rescue_range, rescue_energy=rescue_energy,
             new_cell_reward=new_cell_reward, barrier_penalty=barrier_penalty,
             global_scale=global_scale, view_radius=view_radius, sense_radius=sense_radius,
-            position_bits=position_bits, batch_size=batch_size,
+            position_bits=position_bits, batch_size=batch_size, beacon_radius=beacon_radius,
         )
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -133,9 +136,10 @@ class UAVExplorationEnv(EnvBase):
     # ------------------------------------------------------------------ public helpers
     @staticmethod
     def observation_dim(size: int = 30, view_radius: int = 1, position_bits: int | None = None,
-                        **_) -> int:
+                        beacon_radius: int = 0, **_) -> int:
         """``obs_dim`` for a configuration, without building an environment."""
-        return observation_dim(size=size, view_radius=view_radius, position_bits=position_bits)
+        return observation_dim(size=size, view_radius=view_radius, position_bits=position_bits,
+                               beacon_radius=beacon_radius)
 
     @property
     def observation_layout(self) -> list[tuple[str, int, int]]:
