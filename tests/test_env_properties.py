@@ -144,6 +144,14 @@ class RefWorld:
                 cells = [(a, b) for a in range(max(0, x0), min(L - 1, x1) + 1)
                          for b in range(max(0, y0), min(L - 1, y1) + 1)]
                 o.append(sum(not self.explored[c] for c in cells) / len(cells) if cells else 0.0)
+            rb = cfg.get("beacon_radius", 0)
+            for want in ((True, False) if rb else ()):  # nearest healthy, then nearest faulty
+                cand = [(dx * dx + dy * dy, j, dx, dy) for j in range(n) if j != i
+                        and (self.energy[j] > 0) == want
+                        for dx, dy in [(self.pos[j][0] - x, self.pos[j][1] - y)]
+                        if dx * dx + dy * dy <= rb * rb]
+                _, _, dx, dy = min(cand) if cand else (0, 0, 0, 0)
+                o += [dx / rb, dy / rb, 1.0] if cand else [0.0, 0.0, 0.0]
             rows.append(o)
         return np.array(rows)
 
@@ -186,6 +194,7 @@ def configs(draw):
         barrier_penalty=draw(st.sampled_from([10.0, 0.0, 2.5])),
         global_scale=draw(st.sampled_from([100.0, 7.0, 1.0])),
         view_radius=draw(st.integers(0, 2)), sense_radius=draw(st.integers(0, 3)),
+        beacon_radius=draw(st.integers(0, 4)),
     )
 
 
