@@ -37,10 +37,10 @@ train:
   hard_update_interval: 200  # updates between hard target copies (paper Algorithm 1 line 29)
   reward_scale: 0.1        # rewards are multiplied by this before the TD target (1.0 = raw)
   team_reward: 0.5         # weight of the swarm-mean reward in each UAV's TD target, in [0, 1]
-  rescue_bonus: 20.0       # TD-target bonus to every UAV per repair event (env reward units)
+  rescue_bonus: 0.0        # TD-target bonus to every UAV of a world per repair event in it (env reward units)
   partner_bonus: 0.0       # TD-target bonus per step to each healthy UAV with a healthy partner
                            # within rescue range (a dense signal for rescue pairs)
-  rescuer_bonus: 0.0       # TD-target bonus to a rescuer per UAV it repaired this step
+  rescuer_bonus: 30.0      # TD-target bonus to a rescuer per UAV it repaired this step (3 new cells)
   strand_penalty: 0.0      # TD-target penalty to a UAV that ran dry and was not repaired
   global_weight: 1.0       # weight of the global term (explored - L*L) / global_scale in the TD target
   eps_init: 0.9            # epsilon at the start (paper eq. 20-21)

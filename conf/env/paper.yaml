@@ -16,6 +16,6 @@ sense_radius: 15       # reach of the 4 directional unexplored-fraction sensors 
                        # (15: half the map, so a UAV with nothing unexplored nearby still sees where to go)
 position_bits: 6       # bits of the binary x and y codes (null: ceil(log2 size)); 6 lets a policy trained
                        # at L = 30 run on maps up to 64 x 64 (evaluate env.size=40)
-beacon_radius: 0       # reach of the nearest-healthy / nearest-faulty UAV beacons in the observation
+beacon_radius: 15      # reach of the nearest-healthy / nearest-faulty UAV beacons in the observation
                        # (0: off; they reach past comm_range, so lost UAVs stay findable)
 batch: 32              # worlds stepped in parallel by one vectorised environment
