@@ -70,12 +70,13 @@ MODES = {"torchrl step": bench_torchrl_step, "torchrl rand_step": bench_rand_ste
          "raw": bench_raw}
 
 
-def profile(batch, gen, steps=20, sense_radius=5):
+def profile(batch, gen, steps=20, sense_radius=5, beacon_radius=0):
     """Self CPU time per step of the ops of the raw step, largest first."""
     from torch.profiler import ProfilerActivity
     from torch.profiler import profile as torch_profile
 
-    env = UAVExplorationEnv(batch_size=[batch], seed=0, sense_radius=sense_radius)
+    env = UAVExplorationEnv(batch_size=[batch], seed=0, sense_radius=sense_radius,
+                            beacon_radius=beacon_radius)
     env.reset()
     acts = torch.randint(0, 5, (steps, batch * env.n_agents), generator=gen)
     for i in range(5):
@@ -101,22 +102,26 @@ def main(argv=None):
     ap.add_argument("--modes", nargs="*", default=list(MODES))
     ap.add_argument("--sense-radius", type=int, default=5,
                     help="0 disables the frontier features (and their bookkeeping)")
+    ap.add_argument("--beacon-radius", type=int, default=0,
+                    help="> 0 adds the 6 beacon features (conf/env/paper.yaml: 15)")
     ap.add_argument("--profile", action="store_true",
                     help="print the most expensive ops of the raw step (first --batch)")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     gen = torch.Generator().manual_seed(0)
+    obs_dim = UAVExplorationEnv.observation_dim(beacon_radius=args.beacon_radius)
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, defaults "
-          f"(L=30, N=10, obs_dim={UAVExplorationEnv.observation_dim()}), "
-          f"sense_radius={args.sense_radius}")
+          f"(L=30, N=10, obs_dim={obs_dim}), "
+          f"sense_radius={args.sense_radius}, beacon_radius={args.beacon_radius}")
     if args.profile:
-        profile(args.batch[0], gen, sense_radius=args.sense_radius)
+        profile(args.batch[0], gen, sense_radius=args.sense_radius,
+                beacon_radius=args.beacon_radius)
         return
     print(f"{'B':>6} {'mode':18} {'ms/step best':>12} {'agent-steps/s best':>19} "
           f"{'median':>10}")
     for b in args.batch:
         env = UAVExplorationEnv(batch_size=[b] if b > 1 else [], seed=0,
-                                sense_radius=args.sense_radius)
+                                sense_radius=args.sense_radius, beacon_radius=args.beacon_radius)
         for mode in args.modes:
             fn = MODES[mode]
             dt = fn(env, 10, gen) / 10  # warm-up and a guess of the step time

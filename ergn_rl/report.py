@@ -31,7 +31,9 @@ ORDER = ("random", "dqn", "dgn", "ergn", "ergn_lstm", "frontier")
 PAPER = {"dqn": ("~300", "<10", "~-100"), "dgn": ("~500", "10-50", "~-60"),
          "ergn": ("~550", "10-50", "~-50"), "ergn_lstm": ("~600", ">50", "~-40")}
 COLUMNS = (("coverage_final", "cells @ last step"), ("coverage_100", "cells @ 100"),
-           ("repaired", "repaired"), ("faults", "faults"), ("episode_return", "return / UAV"))
+           ("repaired", "repaired"), ("faults", "faults"), ("healthy_100", "healthy @ 100"),
+           ("episode_return", "return / UAV"))
+NAN = float("nan")
 
 
 def find_runs(root: Path) -> tuple[dict, dict]:
@@ -64,7 +66,8 @@ def find_runs(root: Path) -> tuple[dict, dict]:
 def _cell(evals: list[dict], key: str, scale: float = 1.0) -> str:
     """Several runs: mean of their means ± t-CI across runs. One run: its mean ± its own
     per-episode CI (as in its summary)."""
-    values = [e[f"{key}_mean"] * scale for e in evals if e[f"{key}_mean"] == e[f"{key}_mean"]]
+    values = [e.get(f"{key}_mean", NAN) * scale for e in evals]
+    values = [v for v in values if v == v]  # NaN: no such metric (older summaries) or no data
     if not values:
         return "-"
     if len(values) == 1:
@@ -95,9 +98,9 @@ def build_table(training: dict, eval_only: dict) -> tuple[str, list[dict]]:
         n = len(evals) if kind == "train" else "eval"
         lines.append("| " + " | ".join([name, str(n), *cells, *full, minutes, *paper]) + " |")
         rows.append({"variant": name, "runs": len(evals),
-                     **{f"{k}_mean": mean_ci([e[f'{k}_mean'] for e in evals])["mean"]
+                     **{f"{k}_mean": mean_ci([e.get(f'{k}_mean', NAN) for e in evals])["mean"]
                         for k, _ in COLUMNS},
-                     **{f"{k}_ci95": mean_ci([e[f'{k}_mean'] for e in evals])["ci95"]
+                     **{f"{k}_ci95": mean_ci([e.get(f'{k}_mean', NAN) for e in evals])["ci95"]
                         for k, _ in COLUMNS}})
     return "\n".join(lines), rows
 
@@ -120,7 +123,8 @@ def build_seed_table(training: dict) -> str:
                 continue
             text = f"{r['eval']['coverage_final_mean']:.0f} / {r['eval']['repaired_mean']:.1f}"
             if r.get("final_eval"):
-                text += f" (last: {r['final_eval']['coverage_final_mean']:.0f})"
+                last = r["final_eval"]
+                text += f" (last: {last['coverage_final_mean']:.0f} / {last['repaired_mean']:.1f})"
             cells.append(text)
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
-# Regenerates every number and figure of docs/results.md on a 2-core CPU (the 600,000-world-step
-# sweep about 45 min, the extension to 800,000 about 25 min, selection and evaluation about 15).
-#   bash scripts/paper_results.sh [SWEEP_DIR]                          everything (default multirun/paper)
-#   EXTEND_TO=800000 bash scripts/paper_results.sh DIR                  as docs/results.md was made
+# Regenerates every number and figure of docs/results.md on a 2-core CPU (the 800,000-world-step
+# sweep about 65 min, selection and evaluation about 20).
+#   bash scripts/paper_results.sh [SWEEP_DIR]                          everything, as docs/results.md was made
+#   FRAMES=600000 EXTEND_TO=800000 bash scripts/paper_results.sh DIR    the second report's schedule
 #   TRAIN_ONLY=1 ALGOS=dqn,dgn bash scripts/paper_results.sh DIR        trains part of the sweep
 #   SKIP_TRAIN=1 EXTEND_TO=800000 bash scripts/paper_results.sh DIR     continues a sweep, then evaluates
 #   SKIP_TRAIN=1 bash scripts/paper_results.sh DIR                      re-evaluates an existing sweep
@@ -10,7 +10,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 SWEEP=${1:-multirun/paper}
-FRAMES=${FRAMES:-600000}
+FRAMES=${FRAMES:-800000}
 ALGOS=${ALGOS:-dqn,dgn,ergn,ergn_lstm}
 
 # 1. training: the variants x 3 seeds, two jobs at a time (joblib launcher), one thread each;
