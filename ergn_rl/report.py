@@ -161,11 +161,14 @@ def make_report(root: Path, out: Path) -> tuple[Path, dict[str, str]]:
         figures.append(plot_training_curves(metrics, "coverage", out / "training_coverage.png",
                                             "explored cells at episode end",
                                             "Training coverage (Fig. 9)"))
-    curves, bars = {}, {}
+    curves, healthy, bars = {}, {}, {}
     for name, runs in {**eval_only, **training}.items():
         paths = [r["curve"] for r in runs if r.get("curve") and Path(r["curve"]).exists()]
         if paths:
             curves[name] = mean_curve(paths, out / f"curve_{name}.csv")
+        alive = [Path(p).parent / "healthy_curve.csv" for p in paths]
+        if paths and all(p.exists() for p in alive):
+            healthy[name] = mean_curve(alive, out / f"healthy_{name}.csv")
         evals = [r["eval"] for r in runs if r.get("eval")]
         if evals:
             s = mean_ci([e["repaired_mean"] for e in evals])
@@ -178,6 +181,11 @@ def make_report(root: Path, out: Path) -> tuple[Path, dict[str, str]]:
         figures.append(plot_coverage_curves({k: curves[k] for k in order},
                                             out / "coverage_per_step.png",
                                             title="Explored cells per time step (Fig. 10)"))
+    if healthy:
+        figures.append(plot_coverage_curves({k: healthy[k] for k in order if k in healthy},
+                                            out / "healthy_per_step.png",
+                                            title="Healthy UAVs per time step",
+                                            ylabel="healthy UAVs"))
     if bars:
         figures.append(plot_bars({k: bars[k] for k in order if k in bars}, out / "repaired.png",
             "repaired UAVs per episode", "Repairs per episode (Fig. 12)"))

@@ -172,7 +172,8 @@ def test_multirun_sweep_and_report(launcher, tiny, tmp_path):
     seeds = text.split("<!-- seeds:start -->")[1].split("<!-- seeds:end -->")[0]
     assert "| variant | seed 0 | seed 1 |" in seeds
     assert seeds.count("| dqn | ") == 1 and seeds.count("| ergn | ") == 1
-    for name in ("report.md", "results.csv", "training_return.png", "coverage_per_step.png"):
+    for name in ("report.md", "results.csv", "training_return.png", "coverage_per_step.png",
+                 "healthy_per_step.png"):
         assert (tmp_path / "report" / name).exists(), name
 
 

@@ -34,9 +34,21 @@ def format_table(summary: dict, title: str = "") -> str:
     return "\n".join(lines)
 
 
+def write_curve(curve, path: Path) -> None:
+    """``[E, T + 1]`` per-episode values -> CSV of step, mean, std, 95% CI over episodes."""
+    curve = curve.float()
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["step", "mean", "std", "ci95"])
+        for t in range(curve.shape[1]):
+            s = mean_ci(curve[:, t].tolist())
+            w.writerow([t, f"{s['mean']:.3f}", f"{s['std']:.3f}", f"{s['ci95']:.3f}"])
+
+
 def save_eval_outputs(result: EvalResult, out_dir: str | Path, label: str = "policy",
                       plot: bool = True) -> dict:
-    """Write ``summary.json``, ``episodes.csv``, ``coverage_curve.csv`` (+ ``coverage.png``,
+    """Write ``summary.json``, ``episodes.csv``, ``coverage_curve.csv``, ``healthy_curve.csv``
+    (+ ``coverage.png``,
     ``episode.gif`` and ``final_frame.png`` when frames were recorded) into ``out_dir``;
     return the summary."""
     out = Path(out_dir)
@@ -53,13 +65,9 @@ def save_eval_outputs(result: EvalResult, out_dir: str | Path, label: str = "pol
                         int(result.coverage_at(100)[i]), int(result.full_step[i]),
                         int(result.repaired[i]), int(result.faults[i]),
                         f"{float(result.episode_return[i]):.4f}"])
-    curve = result.coverage_curve.float()
-    with open(out / "coverage_curve.csv", "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["step", "mean", "std", "ci95"])
-        for t in range(curve.shape[1]):
-            s = mean_ci(curve[:, t].tolist())
-            w.writerow([t, f"{s['mean']:.3f}", f"{s['std']:.3f}", f"{s['ci95']:.3f}"])
+    write_curve(result.coverage_curve, out / "coverage_curve.csv")
+    if result.healthy_curve is not None:
+        write_curve(result.healthy_curve, out / "healthy_curve.csv")
     if plot:
         from ergn_rl.evaluation.plots import plot_coverage_curves
 

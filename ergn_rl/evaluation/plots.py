@@ -21,8 +21,10 @@ def read_csv(path: str | Path) -> dict[str, list[float]]:
 
 
 def plot_coverage_curves(curves: dict[str, str | Path], out: str | Path, cells: int | None = None,
-                         title: str = "Explored cells per time step") -> Path:
-    """Figure 10: mean explored cells against the time step, with the 95% CI as a band."""
+                         title: str = "Explored cells per time step",
+                         ylabel: str = "explored cells") -> Path:
+    """Figure 10: mean explored cells (or another per-step CSV curve, ``ylabel``) against the
+    time step, with the 95% CI as a band."""
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=110)
     for label, path in curves.items():
         c = read_csv(path)
@@ -32,7 +34,7 @@ def plot_coverage_curves(curves: dict[str, str | Path], out: str | Path, cells: 
         ax.fill_between(c["step"], lo, hi, alpha=0.2)
     if cells:
         ax.axhline(cells, color="grey", lw=0.8, ls="--")
-    return _finish(fig, ax, out, "time step", "explored cells", title)
+    return _finish(fig, ax, out, "time step", ylabel, title)
 
 
 def plot_training_curves(runs: dict[str, list[dict[str, list[float]]]], column: str,
