@@ -29,6 +29,7 @@ env:
   view_radius: 1
   sense_radius: 15
   position_bits: 6
+  beacon_radius: 15
   batch: 32
 logger:
   backend: csv
@@ -38,7 +39,7 @@ collector:
   workers: 1
 seed: 0
 device: auto
-resume: /tmp/sweep/paper800/1_dgn_s0/checkpoints/last.pt
+resume: null
 threads: 1
 train:
   total_frames: 800000
@@ -48,8 +49,8 @@ train:
   storage: tensor
   sampler: uniform
   batch_size: 128
-  seq_len: 8
-  burn_in: 8
+  seq_len: 1
+  burn_in: 0
   updates_per_batch: 20
   gamma: 0.95
   lr: 0.0003
@@ -62,15 +63,18 @@ train:
   hard_update_interval: 200
   reward_scale: 0.1
   team_reward: 0.5
-  rescue_bonus: 20.0
+  rescue_bonus: 0.0
+  partner_bonus: 0.0
+  rescuer_bonus: 30.0
+  strand_penalty: 0.0
   global_weight: 1.0
   eps_init: 0.9
   eps_end: 0.05
-  eps_frames: 300000
+  eps_frames: 400000
   explore_policy: frontier
   explore_uniform: 0.3
   checkpoint_every: 100000
   log_every: 1
-  progress: lines
+  progress: auto
 eval:
   episodes: 0
