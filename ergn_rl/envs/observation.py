@@ -183,7 +183,7 @@ class ObservationTables:
         self.pair_code = torch.cat([direction + RESCUER * near, direction]).to(torch.uint8)
         self.pair_code = self.pair_code.to(device)
         self.frontier = cfg.sense_radius > 0  # else the frontier features are 0
-        self.xy = torch.stack([xs, ys], 1).to(device)  # [C, 2] (x, y)
+        self.xy_float = torch.stack([xs, ys], 1).to(torch.float32).to(device)  # [C, 2] (x, y)
         self.beacon_radius = cfg.beacon_radius
         self.beacon_d2 = cfg.beacon_radius ** 2
 
@@ -269,19 +269,21 @@ class ObservationBuilder:
 
     def beacons(self, cell: torch.Tensor, status: torch.Tensor) -> torch.Tensor:
         """``[W*N, 6]``: offset / Rb and a found flag to the nearest healthy, then the nearest
-        faulty, other UAV within ``beacon_radius`` (zeros when there is none)."""
+        faulty, other UAV within ``beacon_radius`` (zeros when there is none). Float32
+        throughout (squared distances of cells are exact integers in float32)."""
         t, W, N = self.t, self.W, self.N
-        xy = t.xy.index_select(0, cell).view(W, N, 2)
-        delta = xy.unsqueeze(1) - xy.unsqueeze(2)  # [W, N(i), N(j), 2]: j minus i
-        d2 = delta.pow(2).sum(-1)
-        reach = (d2 <= t.beacon_d2) & ~torch.eye(N, dtype=torch.bool, device=cell.device)
+        xy = t.xy_float.index_select(0, cell).view(W, N, 2)
+        x, y = xy[..., 0], xy[..., 1]
+        dx = x.unsqueeze(1) - x.unsqueeze(2)  # [W, N(i), N(j)]: j minus i
+        dy = y.unsqueeze(1) - y.unsqueeze(2)
+        d2 = dx * dx + dy * dy
+        d2.diagonal(dim1=1, dim2=2).fill_(float("inf"))  # never oneself
+        d2 = torch.where(d2 <= t.beacon_d2, d2, float("inf"))
         healthy = status.view(W, 1, N)
-        out = []
-        for group in (healthy, ~healthy):
-            mask = reach & group
-            key = torch.where(mask, d2, t.beacon_d2 + 1)
-            nearest = key.argmin(-1, keepdim=True)  # [W, N, 1]: first minimum
-            off = torch.gather(delta, 2, nearest.unsqueeze(-1).expand(W, N, 1, 2)).squeeze(2)
-            found = mask.any(-1, keepdim=True)
-            out += [off.float().mul_(1.0 / t.beacon_radius) * found, found.float()]
-        return torch.cat(out, -1).view(W * N, 6)
+        inf = d2.new_tensor(float("inf"))
+        key = torch.stack([torch.where(healthy, d2, inf), torch.where(healthy, inf, d2)], 2)
+        best, j = key.min(-1)  # [W, N, 2]: the first minimum, so ties go to the lower index
+        off = torch.stack([torch.gather(dx, 2, j), torch.gather(dy, 2, j)], -1)  # [W, N, 2, 2]
+        found = (best <= t.beacon_d2).unsqueeze(-1)
+        out = torch.cat([off.mul_(1.0 / t.beacon_radius) * found, found.float()], -1)
+        return out.view(W * N, 6)
