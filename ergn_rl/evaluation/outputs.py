@@ -26,8 +26,6 @@ def format_table(summary: dict, title: str = "") -> str:
     lines.append(f"{'metric':<48} {'mean':>9} {'std':>9} {'95% CI':>9}")
     for key, label in TABLE_ROWS:
         m, s, c = (summary.get(f"{key}_{x}") for x in ("mean", "std", "ci95"))
-        if m is None:  # a summary without this metric (older runs)
-            continue
         lines.append(f"{label:<48} {m:>9.2f} {s:>9.2f} {c:>9.2f}")
     lines.append(f"{'episodes with the whole map explored':<48} "
                  f"{100 * summary['full_fraction']:>8.0f}%   (of {summary['episodes']})")
@@ -48,9 +46,8 @@ def write_curve(curve, path: Path) -> None:
 def save_eval_outputs(result: EvalResult, out_dir: str | Path, label: str = "policy",
                       plot: bool = True) -> dict:
     """Write ``summary.json``, ``episodes.csv``, ``coverage_curve.csv``, ``healthy_curve.csv``
-    (+ ``coverage.png``,
-    ``episode.gif`` and ``final_frame.png`` when frames were recorded) into ``out_dir``;
-    return the summary."""
+    (+ ``coverage.png``, ``episode.gif`` and ``final_frame.png`` when frames were recorded) into
+    ``out_dir``; return the summary."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = {"label": label, **result.summary()}
@@ -66,8 +63,7 @@ def save_eval_outputs(result: EvalResult, out_dir: str | Path, label: str = "pol
                         int(result.repaired[i]), int(result.faults[i]),
                         f"{float(result.episode_return[i]):.4f}"])
     write_curve(result.coverage_curve, out / "coverage_curve.csv")
-    if result.healthy_curve is not None:
-        write_curve(result.healthy_curve, out / "healthy_curve.csv")
+    write_curve(result.healthy_curve, out / "healthy_curve.csv")
     if plot:
         from ergn_rl.evaluation.plots import plot_coverage_curves
 

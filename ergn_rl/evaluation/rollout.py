@@ -29,8 +29,8 @@ class EvalResult:
     faults: torch.Tensor
     episode_return: torch.Tensor
     full_step: torch.Tensor
+    healthy_curve: torch.Tensor
     cells: int
-    healthy_curve: torch.Tensor | None = None
     frames: list = field(default_factory=list)
 
     def coverage_at(self, step: int) -> torch.Tensor:
@@ -44,9 +44,8 @@ class EvalResult:
         metrics = {"coverage_final": self.coverage_at(last), "coverage_100": self.coverage_at(100),
                    "repaired": self.repaired.float(), "faults": self.faults.float(),
                    "episode_return": self.episode_return.float(), "full_step": reached}
-        if self.healthy_curve is not None:
-            h = self.healthy_curve.float()
-            metrics.update(healthy_final=h[:, last], healthy_100=h[:, min(100, last)])
+        h = self.healthy_curve.float()
+        metrics.update(healthy_final=h[:, last], healthy_100=h[:, min(100, last)])
         for name, values in metrics.items():
             for stat, v in mean_ci(values.tolist()).items():
                 if stat != "n":

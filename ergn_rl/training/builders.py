@@ -4,7 +4,6 @@ worker process (``MultiSyncCollector``) or another project can rebuild the same 
 from __future__ import annotations
 
 import functools
-import math
 from pathlib import Path
 
 import torch
@@ -18,7 +17,7 @@ from torchrl.envs import Compose, InitTracker, RewardSum, TransformedEnv
 from torchrl.modules import EGreedyModule, set_recurrent_mode
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 
-from ergn_rl.envs import UAVExplorationEnv
+from ergn_rl.envs import UAVExplorationEnv, validate_config
 from ergn_rl.modules import AgentLSTM
 from ergn_rl.policies import make_qvalue_actor, make_value_network, value_net_primers
 from ergn_rl.policies.factory import RECURRENT_STATE_C, RECURRENT_STATE_H
@@ -211,13 +210,14 @@ def transition_keys(value_net, sequences: bool = False) -> list:
 
 
 def make_postproc(train: DictConfig, env: DictConfig) -> AgentDone:
-    """Per-agent done flags and the TD-target reward (see :class:`AgentDone`)."""
+    """Per-agent done flags and the TD-target reward (see :class:`AgentDone`); the scenario's
+    numbers come from its validated config (``rescue_d2``: the environment's own threshold)."""
+    scenario = validate_config(**env_kwargs(env))
     return AgentDone(train.reward_scale, team=train.team_reward, rescue_bonus=train.rescue_bonus,
-                     global_weight=train.global_weight, cells=int(env.size) ** 2,
-                     global_scale=float(env.global_scale), partner_bonus=train.partner_bonus,
+                     global_weight=train.global_weight, cells=scenario.n_cells,
+                     global_scale=scenario.global_scale, partner_bonus=train.partner_bonus,
                      rescuer_bonus=train.rescuer_bonus, strand_penalty=train.strand_penalty,
-                     rescue_d2=math.floor(float(env.rescue_range) ** 2),
-                     energy_cost=int(env.energy_cost))
+                     rescue_d2=scenario.rescue_d2, energy_cost=scenario.energy_cost)
 
 
 def make_collector(cfg: DictConfig, env, explore_policy, frames: int, primers: tuple, device):

@@ -90,11 +90,7 @@ def validate_train(train: DictConfig) -> None:
            "a number > 0", train.reward_scale)
     _check(_is_num(train.team_reward) and 0 <= train.team_reward <= 1, "train.team_reward",
            "a number in [0, 1]", train.team_reward)
-    _check(_is_num(train.rescue_bonus) and train.rescue_bonus >= 0, "train.rescue_bonus",
-           "a number >= 0", train.rescue_bonus)
-    _check(_is_num(train.partner_bonus) and train.partner_bonus >= 0, "train.partner_bonus",
-           "a number >= 0", train.partner_bonus)
-    for field in ("rescuer_bonus", "strand_penalty"):
+    for field in ("rescue_bonus", "partner_bonus", "rescuer_bonus", "strand_penalty"):
         v = train.get(field)
         _check(_is_num(v) and v >= 0, f"train.{field}", "a number >= 0", v)
     _check(_is_num(train.global_weight) and 0 <= train.global_weight <= 1, "train.global_weight",
