@@ -28,6 +28,7 @@ train:
   updates_per_batch: 20    # gradient steps per collector batch (20 x 128 / 1600: each frame replayed 1.6 times)
   gamma: 0.95              # discount (0.99 left the Q-values far from converged at this budget: see results.md)
   lr: 3.0e-4               # Adam learning rate
+  lr_end: null             # anneal lr linearly to this by total_frames (from init_random_frames); null = constant
   weight_decay: 0.0        # Adam weight decay
   max_grad_norm: 10.0      # gradient clipping (L2 norm); null disables
   loss: l2                 # l2 (squared TD error, paper eq. 23) | smooth_l1 | l1
@@ -41,6 +42,7 @@ train:
   partner_bonus: 0.0       # TD-target bonus per step to each healthy UAV with a healthy partner
                            # within rescue range (a dense signal for rescue pairs)
   rescuer_bonus: 30.0      # TD-target bonus to a rescuer per UAV it repaired this step (3 new cells)
+  rescuer_bonus_end: null  # anneal rescuer_bonus linearly to this by total_frames (as lr_end); null = constant
   strand_penalty: 0.0      # TD-target penalty to a UAV that ran dry and was not repaired
   global_weight: 1.0       # weight of the global term (explored - L*L) / global_scale in the TD target
   eps_init: 0.9            # epsilon at the start (paper eq. 20-21)

@@ -114,6 +114,18 @@ def epsilon_at(frames: int, train: DictConfig) -> float:
     return float(train.eps_init + (train.eps_end - train.eps_init) * progress)
 
 
+def anneal_at(frames: int, start: float, end: float | None, train: DictConfig) -> float:
+    """``start`` until learning begins (``init_random_frames``), then linear to ``end`` at
+    ``total_frames``; ``end=None`` keeps ``start`` throughout. Schedules ``train.lr`` ->
+    ``train.lr_end`` and ``train.rescuer_bonus`` -> ``train.rescuer_bonus_end`` by the frame
+    count alone, so a resumed run continues them exactly."""
+    if end is None or frames <= train.init_random_frames:
+        return float(start)
+    span = max(int(train.total_frames) - int(train.init_random_frames), 1)
+    progress = min((frames - train.init_random_frames) / span, 1.0)
+    return float(start + (end - start) * progress)
+
+
 def make_loss(actor, train: DictConfig) -> tuple[DQNLoss, SoftUpdate | HardUpdate]:
     """``DQNLoss`` wired to the agents' keys, plus its target-network updater."""
     loss = DQNLoss(actor, loss_function=train.loss, delay_value=True,
@@ -220,9 +232,10 @@ def make_postproc(train: DictConfig, env: DictConfig) -> AgentDone:
                      rescue_d2=scenario.rescue_d2, energy_cost=scenario.energy_cost)
 
 
-def make_collector(cfg: DictConfig, env, explore_policy, frames: int, primers: tuple, device):
-    """``Collector`` (one env in this process) or ``MultiSyncCollector`` (worker processes)."""
-    postproc = make_postproc(cfg.train, cfg.env)
+def make_collector(cfg: DictConfig, env, explore_policy, frames: int, primers: tuple, device,
+                   postproc: AgentDone):
+    """``Collector`` (one env in this process) or ``MultiSyncCollector`` (worker processes).
+    Both run ``postproc`` in this process, so the loop can change its bonuses between batches."""
     common = dict(frames_per_batch=int(cfg.train.frames_per_batch), total_frames=frames,
                   postproc=postproc, auto_register_policy_transforms=False)
     if cfg.collector.kind == "sync":
@@ -236,7 +249,7 @@ def make_collector(cfg: DictConfig, env, explore_policy, frames: int, primers: t
 
 
 __all__ = ["make_env", "make_value_net_from_cfg", "make_policy_from_checkpoint", "make_exploration",
-           "epsilon_at",
+           "epsilon_at", "anneal_at",
            "make_loss", "make_postproc", "make_replay_buffer", "transition_keys",
            "is_recurrent", "sequence_len", "use_sequence_training", "refresh_recurrent_state",
            "make_collector", "env_kwargs", "value_net_primers", "make_qvalue_actor"]

@@ -74,6 +74,9 @@ def validate_train(train: DictConfig) -> None:
     g = train.gamma
     _check(_is_num(g) and 0.0 <= g <= 1.0, "train.gamma", "a number in [0, 1]", g)
     _check(_is_num(train.lr) and train.lr > 0, "train.lr", "a number > 0", train.lr)
+    lr_end = train.get("lr_end")
+    _check(lr_end is None or (_is_num(lr_end) and lr_end > 0), "train.lr_end",
+           "a number > 0 or null", lr_end)
     _check(_is_num(train.weight_decay) and train.weight_decay >= 0, "train.weight_decay",
            "a number >= 0", train.weight_decay)
     mgn = train.max_grad_norm
@@ -93,6 +96,9 @@ def validate_train(train: DictConfig) -> None:
     for field in ("rescue_bonus", "partner_bonus", "rescuer_bonus", "strand_penalty"):
         v = train.get(field)
         _check(_is_num(v) and v >= 0, f"train.{field}", "a number >= 0", v)
+    end = train.get("rescuer_bonus_end")
+    _check(end is None or (_is_num(end) and end >= 0), "train.rescuer_bonus_end",
+           "a number >= 0 or null", end)
     _check(_is_num(train.global_weight) and 0 <= train.global_weight <= 1, "train.global_weight",
            "a number in [0, 1]", train.global_weight)
     _check(train.explore_policy in ("random", "frontier"), "train.explore_policy",

@@ -157,8 +157,18 @@ def train(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = No
     env_seed = int(cfg.seed) + 1000 * counters.iteration  # a resumed run sees fresh episodes
     env = B.make_env(scenario, int(cfg.env.batch), device, env_seed, primers) \
         if cfg.collector.kind == "sync" else None
-    egreedy.eps.fill_(B.epsilon_at(counters.frames, train_cfg))
-    collector = B.make_collector(cfg, env, explore_policy, remaining, primers, device)
+    postproc = B.make_postproc(train_cfg, cfg.env)
+
+    def follow_schedules(frames: int) -> None:
+        """Epsilon, the learning rate and the rescuer's bonus for the next batch."""
+        egreedy.eps.fill_(B.epsilon_at(frames, train_cfg))
+        for group in optimizer.param_groups:
+            group["lr"] = B.anneal_at(frames, train_cfg.lr, train_cfg.lr_end, train_cfg)
+        postproc.rescuer_bonus = B.anneal_at(frames, train_cfg.rescuer_bonus,
+                                             train_cfg.rescuer_bonus_end, train_cfg)
+
+    follow_schedules(counters.frames)
+    collector = B.make_collector(cfg, env, explore_policy, remaining, primers, device, postproc)
     seq_len = B.sequence_len(train_cfg, value_net)
     if seq_len > 1:
         B.use_sequence_training(value_net)
@@ -224,13 +234,14 @@ def train(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = No
                     counters.updates += 1
                     losses.append(loss.detach())
                 last_loss = torch.stack(losses).mean().item()
-            egreedy.eps.fill_(B.epsilon_at(counters.frames, train_cfg))
+            follow_schedules(counters.frames)
             if cfg.collector.kind != "sync":
                 collector.update_policy_weights_()
             update_s += time.perf_counter() - t_up
 
             elapsed = time.perf_counter() - start
             row = {**asdict(counters), **stats, "epsilon": float(egreedy.eps),
+                   "lr": optimizer.param_groups[0]["lr"], "rescuer_bonus": postproc.rescuer_bonus,
                    "loss": last_loss, "q_mean": q_mean,
                    "fps": (counters.frames - start_frames) / max(elapsed, 1e-9),
                    "collect_s": collect_s, "update_s": update_s, "elapsed_s": elapsed}
