@@ -26,6 +26,7 @@ from tests.conftest import compose
     ("algo.heads=3", "algo.heads"), ("algo.lstm_position=middle", "algo.lstm_position"),
     ("env.batch=0", "env.batch"), ("device=tpu", "device"), ("seed=-1", "seed"),
     ("collector.workers=0", "collector.workers"), ("logger.backend=mlflow", "logger.backend"),
+    ("train.lr_end=0", "train.lr_end"), ("train.rescuer_bonus_end=-1", "train.rescuer_bonus_end"),
 ])
 def test_invalid_values_name_the_field(override, field):
     with pytest.raises(ValueError, match=field.replace(".", r"\.")):
@@ -69,6 +70,32 @@ def test_epsilon_is_one_while_filling_then_linear_to_the_floor():
     assert B.epsilon_at(100, t) == pytest.approx(0.9)
     assert B.epsilon_at(600, t) == pytest.approx(0.5)
     assert B.epsilon_at(1100, t) == pytest.approx(0.1) == B.epsilon_at(10**9, t)
+
+
+def test_anneal_holds_while_filling_then_runs_linearly_to_the_end_at_total_frames():
+    t = compose(["train.init_random_frames=100", "train.total_frames=1100"]).train
+    assert B.anneal_at(0, 30.0, 10.0, t) == 30.0 == B.anneal_at(100, 30.0, 10.0, t)
+    assert B.anneal_at(600, 30.0, 10.0, t) == pytest.approx(20.0)
+    assert B.anneal_at(1100, 30.0, 10.0, t) == pytest.approx(10.0) == B.anneal_at(10**9, 30.0,
+                                                                                10.0, t)
+    assert B.anneal_at(600, 30.0, None, t) == 30.0  # null end: constant
+
+
+def test_the_loop_anneals_the_optimizer_lr_and_the_rescuer_bonus(tiny, tmp_path):
+    run = tmp_path / "run"
+    train(compose([*tiny, "algo=dqn", "eval.episodes=0", "logger=none", "train.lr=1e-3",
+                   "train.lr_end=1e-4", "train.rescuer_bonus=30", "train.rescuer_bonus_end=0"]),
+          run)
+    with open(run / "metrics.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    lr = [float(r["lr"]) for r in rows]
+    bonus = [float(r["rescuer_bonus"]) for r in rows]
+    assert lr[0] == pytest.approx(1e-3) and lr[-1] == pytest.approx(1e-4)
+    assert bonus[0] == pytest.approx(30.0) and bonus[-1] == pytest.approx(0.0)
+    assert all(a > b for a, b in zip(lr[1:], lr[2:]))  # strictly falling once learning starts
+    # the optimizer itself ran at the scheduled rate (checkpointed with its state)
+    groups = load_checkpoint(run)["optimizer"]["param_groups"]
+    assert groups[0]["lr"] == pytest.approx(1e-4)
 
 
 def test_agent_done_expands_flags_and_scales_reward():
