@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# Regenerates every number and figure of docs/results.md on a 2-core CPU (the 800,000-world-step
-# sweep about 65 min, selection and evaluation about 20).
-#   bash scripts/paper_results.sh [SWEEP_DIR]                          everything, as docs/results.md was made
+# Regenerates every number and figure of docs/results.md on a 2-core CPU (the 20-run,
+# 800,000-world-step sweep about 2 h 10 min, selection and evaluation about 30 min).
+#   bash scripts/paper_results.sh [SWEEP_DIR]                          everything (4 variants x 5 seeds)
+#   SEEDS=0,1,2 bash scripts/paper_results.sh DIR                      the third report's 3 seeds
+#   TRAIN_ONLY=1 SEEDS=3,4 bash scripts/paper_results.sh DIR           adds seeds to an existing sweep
 #   FRAMES=600000 EXTEND_TO=800000 bash scripts/paper_results.sh DIR    the second report's schedule
 #   TRAIN_ONLY=1 ALGOS=dqn,dgn bash scripts/paper_results.sh DIR        trains part of the sweep
 #   SKIP_TRAIN=1 EXTEND_TO=800000 bash scripts/paper_results.sh DIR     continues a sweep, then evaluates
@@ -12,13 +14,15 @@ PY=${PY:-.venv/bin/python}
 SWEEP=${1:-multirun/paper}
 FRAMES=${FRAMES:-800000}
 ALGOS=${ALGOS:-dqn,dgn,ergn,ergn_lstm}
+SEEDS=${SEEDS:-0,1,2,3,4}
 
-# 1. training: the variants x 3 seeds, two jobs at a time (joblib launcher), one thread each;
+# 1. training: the variants x 5 seeds, two jobs at a time (joblib launcher), one thread each;
 #    every other setting is the configs' default. ALGOS=ergn_lstm trains one variant into the
-#    same sweep folder (run folders are named NUM_ALGO_sSEED, so sweeps can share it).
+#    same sweep folder (run folders are named NUM_ALGO_sSEED, so sweeps can share it); the job
+#    number runs over seeds, then variants (seed 3's DQN is 12_dqn_s3 with the default lists).
 if [ -z "${SKIP_TRAIN:-}" ]; then
   $PY -m ergn_rl.train -m hydra/launcher=local hydra.launcher.n_jobs=2 threads=1 \
-    seed=0,1,2 algo="$ALGOS" train.total_frames="$FRAMES" \
+    seed="$SEEDS" algo="$ALGOS" train.total_frames="$FRAMES" \
     train.eps_frames=$((FRAMES / 2)) eval.episodes=0 hydra.sweep.dir="$SWEEP"
 fi
 # 1b. optional: continue every run to EXTEND_TO world-steps (two at a time), e.g. the paper's
