@@ -98,6 +98,22 @@ def test_the_loop_anneals_the_optimizer_lr_and_the_rescuer_bonus(tiny, tmp_path)
     assert groups[0]["lr"] == pytest.approx(1e-4)
 
 
+def test_metrics_csv_reopened_keeps_the_files_own_columns(tmp_path):
+    from ergn_rl.training.progress import COLUMNS, MetricsCSV
+
+    path = tmp_path / "metrics.csv"
+    path.write_text("iteration,frames,loss\n1,400,0.5\n")  # a run started by an older version
+    m = MetricsCSV(path)
+    m.write({"iteration": 2, "frames": 800, "loss": 0.25, "lr": 1e-4})
+    m.close()
+    with open(path) as fh:
+        rows = list(csv.reader(fh))
+    assert rows == [["iteration", "frames", "loss"], ["1", "400", "0.5"], ["2", "800", "0.25"]]
+    fresh = MetricsCSV(tmp_path / "new.csv")
+    fresh.close()
+    assert (tmp_path / "new.csv").read_text().strip() == ",".join(COLUMNS)
+
+
 def test_agent_done_expands_flags_and_scales_reward():
     td = TensorDict({"next": {"done": torch.tensor([[True], [False]]),
                               "terminated": torch.tensor([[False], [False]]),

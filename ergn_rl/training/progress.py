@@ -20,18 +20,23 @@ COLUMNS = ("iteration", "frames", "episodes", "updates", "epsilon", "loss", "q_m
 
 
 class MetricsCSV:
-    """Append-only ``metrics.csv``; reopening (resume) keeps earlier rows."""
+    """Append-only ``metrics.csv``; reopening (resume) keeps earlier rows and the file's own
+    columns (a run started by an older version goes on without the newer columns)."""
 
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
         new = not self.path.exists() or self.path.stat().st_size == 0
+        self.columns = COLUMNS
+        if not new:
+            with open(self.path, newline="") as fh:
+                self.columns = tuple(next(csv.reader(fh)))
         self.fh = open(self.path, "a", newline="")
-        self.writer = csv.DictWriter(self.fh, fieldnames=COLUMNS, extrasaction="ignore")
+        self.writer = csv.DictWriter(self.fh, fieldnames=self.columns, extrasaction="ignore")
         if new:
             self.writer.writeheader()
 
     def write(self, row: dict) -> None:
-        self.writer.writerow({k: row.get(k, "") for k in COLUMNS})
+        self.writer.writerow({k: row.get(k, "") for k in self.columns})
         self.fh.flush()
 
     def close(self) -> None:
