@@ -110,8 +110,7 @@ def epsilon_at(frames: int, train: DictConfig) -> float:
         return 1.0
     if train.eps_frames == 0:
         return float(train.eps_end)
-    progress = min((frames - train.init_random_frames) / train.eps_frames, 1.0)
-    return float(train.eps_init + (train.eps_end - train.eps_init) * progress)
+    return _ramp(frames, train.eps_init, train.eps_end, int(train.eps_frames), train)
 
 
 def anneal_at(frames: int, start: float, end: float | None, train: DictConfig) -> float:
@@ -119,10 +118,16 @@ def anneal_at(frames: int, start: float, end: float | None, train: DictConfig) -
     ``total_frames``; ``end=None`` keeps ``start`` throughout. Schedules ``train.lr`` ->
     ``train.lr_end`` and ``train.rescuer_bonus`` -> ``train.rescuer_bonus_end`` by the frame
     count alone, so a resumed run continues them exactly."""
-    if end is None or frames <= train.init_random_frames:
+    if end is None:
         return float(start)
     span = max(int(train.total_frames) - int(train.init_random_frames), 1)
-    progress = min((frames - train.init_random_frames) / span, 1.0)
+    return _ramp(frames, start, end, span, train)
+
+
+def _ramp(frames: int, start: float, end: float, span: int, train: DictConfig) -> float:
+    """Linear from ``start`` at ``init_random_frames`` to ``end`` ``span`` frames later, held
+    at either end (the shape of every frame-count schedule above)."""
+    progress = min(max((frames - train.init_random_frames) / span, 0.0), 1.0)
     return float(start + (end - start) * progress)
 
 
