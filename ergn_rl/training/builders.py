@@ -22,6 +22,7 @@ from ergn_rl.modules import AgentLSTM
 from ergn_rl.policies import make_qvalue_actor, make_value_network, value_net_primers
 from ergn_rl.policies.factory import RECURRENT_STATE_C, RECURRENT_STATE_H
 from ergn_rl.training.agent_done import AgentDone
+from ergn_rl.training.n_step import STEPS_KEY
 
 ACTION_KEY = ("agents", "action")
 EPISODE_RETURN_KEY = ("agents", "episode_reward")
@@ -140,6 +141,8 @@ def make_loss(actor, train: DictConfig) -> tuple[DQNLoss, SoftUpdate | HardUpdat
                   reward=("agents", "train_reward"), done=("agents", "done"),
                   terminated=("agents", "terminated"))
     loss.make_value_estimator(gamma=float(train.gamma))
+    if int(train.get("n_step", 1)) > 1:  # the TD target discounts by gamma ** m per transition
+        loss.value_estimator.set_keys(steps_to_next_obs=STEPS_KEY)
     if train.target_update == "soft":
         updater = SoftUpdate(loss, tau=float(train.tau))
     else:

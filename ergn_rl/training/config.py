@@ -71,6 +71,11 @@ def validate_train(train: DictConfig) -> None:
         positive_int(field)
     for field in ("init_random_frames", "eps_frames", "checkpoint_every", "burn_in"):
         positive_int(field, 0)
+    n_step = train.get("n_step", 1)  # runs saved before the field existed are one-step
+    _check(_is_int(n_step) and n_step >= 1, "train.n_step", "an integer >= 1", n_step)
+    _check(n_step == 1 or train.seq_len == 1, "train.n_step",
+           f"1 when train.seq_len > 1 (n-step returns need single transitions; "
+           f"seq_len={train.seq_len})", n_step)
     g = train.gamma
     _check(_is_num(g) and 0.0 <= g <= 1.0, "train.gamma", "a number in [0, 1]", g)
     _check(_is_num(train.lr) and train.lr > 0, "train.lr", "a number > 0", train.lr)

@@ -25,6 +25,7 @@ from ergn_rl.training.checkpoint import (
     set_rng_state,
 )
 from ergn_rl.training.config import apply_cli_overrides, resolve_device, validate_config
+from ergn_rl.training.n_step import n_step_returns
 from ergn_rl.training.progress import MetricsCSV, Progress, make_logger
 
 log = logging.getLogger("ergn_rl")
@@ -175,6 +176,7 @@ def train(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = No
     burn_in = int(train_cfg.burn_in) if seq_len > 1 else 0
     buffer = B.make_replay_buffer(train_cfg, run_dir / "buffer", seq_len, burn_in)
     keys = B.transition_keys(value_net, sequences=seq_len > 1)
+    n_step = int(train_cfg.get("n_step", 1))
 
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
     metrics_csv = MetricsCSV(run_dir / "metrics.csv")
@@ -202,8 +204,9 @@ def train(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = No
             frames = batch.numel()
             counters.frames += frames
             counters.iteration += 1
-            buffer.extend(batch.select(*keys).reshape(-1).to("cpu"))
             stats = episode_metrics(batch)
+            transitions = n_step_returns(batch.select(*keys), n_step, float(train_cfg.gamma))
+            buffer.extend(transitions.reshape(-1).to("cpu"))
             counters.episodes += stats.pop("episodes_done")
 
             t_up = time.perf_counter()
