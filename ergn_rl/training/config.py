@@ -73,9 +73,6 @@ def validate_train(train: DictConfig) -> None:
         positive_int(field, 0)
     n_step = train.get("n_step", 1)  # runs saved before the field existed are one-step
     _check(_is_int(n_step) and n_step >= 1, "train.n_step", "an integer >= 1", n_step)
-    _check(n_step == 1 or train.seq_len == 1, "train.n_step",
-           f"1 when train.seq_len > 1 (n-step returns need single transitions; "
-           f"seq_len={train.seq_len})", n_step)
     g = train.gamma
     _check(_is_num(g) and 0.0 <= g <= 1.0, "train.gamma", "a number in [0, 1]", g)
     _check(_is_num(train.lr) and train.lr > 0, "train.lr", "a number > 0", train.lr)
@@ -161,6 +158,9 @@ def validate_sequences(cfg: DictConfig) -> None:
            seq_len)
     _check(train.sampler == "uniform", "train.sampler",
            "uniform when train.seq_len > 1 (slices are drawn uniformly)", train.sampler)
+    _check(train.get("n_step", 1) == 1, "train.n_step",
+           f"1 when train.seq_len > 1 (n-step returns are built for single transitions; "
+           f"seq_len={seq_len})", train.get("n_step"))
 
 
 def validate_config(cfg: DictConfig) -> None:
