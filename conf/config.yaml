@@ -26,8 +26,9 @@ train:
   burn_in: 0               # with seq_len > 1: extra steps before each run, unrolled without loss to
                            # refresh its stale stored state with the current weights (R2D2)
   updates_per_batch: 20    # gradient steps per collector batch (20 x 128 / 1600: each frame replayed 1.6 times)
-  n_step: 1                # n-step returns: each transition looks this many steps ahead (TD target
-                           # sum_k gamma^k r_{t+k} + gamma^n max Q(s_{t+n})); 1 = one-step DQN; needs seq_len 1
+  n_step: 3                # n-step returns: each transition looks this many steps ahead (TD target
+                           # sum_k gamma^k r_{t+k} + gamma^n max Q(s_{t+n})); 1 = one-step DQN (the paper);
+                           # 3 beat 1 in the fifth report (results.md); seq_len > 1 needs n_step=1
   gamma: 0.95              # discount (0.99 left the Q-values far from converged at this budget: see results.md)
   lr: 3.0e-4               # Adam learning rate
   lr_end: null             # anneal lr linearly to this by total_frames (from init_random_frames); null = constant

@@ -288,6 +288,7 @@ def test_burn_in_refreshes_the_stored_state_with_the_current_weights(tiny):
 
 def test_sequence_training_runs_end_to_end(tiny, tmp_path):
     summary = train(compose([*tiny, "algo=ergn_lstm", "train.seq_len=4", "train.burn_in=2",
+                             "train.n_step=1",
                              "eval.episodes=2", "logger=none"]), tmp_path)
     assert summary["updates"] > 0 and summary["eval"]["episodes"] == 2
     rows = _metrics(tmp_path)
