@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
-# Regenerates every number and figure of docs/results.md on a 2-core CPU (the 20-run,
-# 800,000-world-step sweep about 2 h 10 min, selection and evaluation about 30 min).
-#   bash scripts/paper_results.sh [SWEEP_DIR]                          everything (4 variants x 5 seeds)
-#   SEEDS=0,1,2 bash scripts/paper_results.sh DIR                      the third report's 3 seeds
-#   TRAIN_ONLY=1 SEEDS=3,4 bash scripts/paper_results.sh DIR           adds seeds to an existing sweep
-#   FRAMES=600000 EXTEND_TO=800000 bash scripts/paper_results.sh DIR    the second report's schedule
+# Regenerates every number and figure of docs/results.md on a 2-core CPU (the 14-run,
+# 800,000-world-step sweep about 1 h 45 min, selection and evaluation about 35 min).
+#   bash scripts/paper_results.sh [SWEEP_DIR]                          everything: 4 variants x seeds
+#                                                                      0-2, and ERGN-LSTM seeds 3-4
+#   SEEDS=0,1,2,3,4 LSTM_SEEDS= ARGS=train.n_step=1 \
+#     bash scripts/paper_results.sh DIR                                the fourth report's 20 runs
+#   ARGS="train.gamma=0.9" bash scripts/paper_results.sh DIR           extra settings for every run
 #   TRAIN_ONLY=1 ALGOS=dqn,dgn bash scripts/paper_results.sh DIR        trains part of the sweep
+#   FRAMES=600000 EXTEND_TO=800000 bash scripts/paper_results.sh DIR    the second report's schedule
 #   SKIP_TRAIN=1 EXTEND_TO=800000 bash scripts/paper_results.sh DIR     continues a sweep, then evaluates
 #   SKIP_TRAIN=1 bash scripts/paper_results.sh DIR                      re-evaluates an existing sweep
 set -euo pipefail
@@ -14,16 +16,25 @@ PY=${PY:-.venv/bin/python}
 SWEEP=${1:-multirun/paper}
 FRAMES=${FRAMES:-800000}
 ALGOS=${ALGOS:-dqn,dgn,ergn,ergn_lstm}
-SEEDS=${SEEDS:-0,1,2,3,4}
+SEEDS=${SEEDS:-0,1,2}
+LSTM_SEEDS=${LSTM_SEEDS-3,4}  # extra ERGN-LSTM seeds (the paper's floor is about it); empty: none
+ARGS=${ARGS:-}                # extra overrides for every training run
 
-# 1. training: the variants x 5 seeds, two jobs at a time (joblib launcher), one thread each;
+# 1. training: the variants x SEEDS, two jobs at a time (joblib launcher), one thread each;
 #    every other setting is the configs' default. ALGOS=ergn_lstm trains one variant into the
 #    same sweep folder (run folders are named NUM_ALGO_sSEED, so sweeps can share it); the job
-#    number runs over seeds, then variants (seed 3's DQN is 12_dqn_s3 with the default lists).
-if [ -z "${SKIP_TRAIN:-}" ]; then
+#    number runs over seeds, then variants (seed 2's DQN is 8_dqn_s2 with the default lists).
+#    LSTM_SEEDS then adds ERGN-LSTM seeds to the same folder (a second multirun: 0_ergn_lstm_s3...).
+sweep() {  # SEEDS ALGOS
   $PY -m ergn_rl.train -m hydra/launcher=local hydra.launcher.n_jobs=2 threads=1 \
-    seed="$SEEDS" algo="$ALGOS" train.total_frames="$FRAMES" \
-    train.eps_frames=$((FRAMES / 2)) eval.episodes=0 hydra.sweep.dir="$SWEEP"
+    seed="$1" algo="$2" train.total_frames="$FRAMES" \
+    train.eps_frames=$((FRAMES / 2)) eval.episodes=0 hydra.sweep.dir="$SWEEP" $ARGS
+}
+if [ -z "${SKIP_TRAIN:-}" ]; then
+  sweep "$SEEDS" "$ALGOS"
+  if [ -n "$LSTM_SEEDS" ] && [[ ",$ALGOS," == *,ergn_lstm,* ]]; then
+    sweep "$LSTM_SEEDS" ergn_lstm
+  fi
 fi
 # 1b. optional: continue every run to EXTEND_TO world-steps (two at a time), e.g. the paper's
 #     800,000 after a 600,000 sweep; the replay buffer refills before learning resumes
