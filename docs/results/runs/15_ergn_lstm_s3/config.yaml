@@ -52,6 +52,7 @@ train:
   seq_len: 1
   burn_in: 0
   updates_per_batch: 20
+  n_step: 3
   gamma: 0.95
   lr: 0.0003
   lr_end: null

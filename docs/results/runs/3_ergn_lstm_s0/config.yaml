@@ -52,8 +52,10 @@ train:
   seq_len: 1
   burn_in: 0
   updates_per_batch: 20
+  n_step: 3
   gamma: 0.95
   lr: 0.0003
+  lr_end: null
   weight_decay: 0.0
   max_grad_norm: 10.0
   loss: l2
@@ -66,6 +68,7 @@ train:
   rescue_bonus: 0.0
   partner_bonus: 0.0
   rescuer_bonus: 30.0
+  rescuer_bonus_end: null
   strand_penalty: 0.0
   global_weight: 1.0
   eps_init: 0.9
@@ -75,6 +78,6 @@ train:
   explore_uniform: 0.3
   checkpoint_every: 100000
   log_every: 1
-  progress: auto
+  progress: lines
 eval:
   episodes: 0
