@@ -9,11 +9,13 @@ ahead::
     steps_to_next_obs_t = m                 (the TD target discounts the bootstrap by gamma**m)
 
 The window stops at the first step whose ``done`` is set (that step's reward is included), so
-no return crosses an episode boundary; at the end of a batch it is cut short (a shorter but still
-exact return: nothing is biased, only fewer steps are looked ahead). TorchRL's
-``MultiStep`` postproc does the same for one world-level reward; here rewards are per agent
-(``[*B, T, N, 1]`` under ``("next", "agents", ...)``) and ``DQNLoss``'s TD(0) estimator reads the
-per-agent ``steps_to_next_obs`` key instead (see :func:`ergn_rl.training.builders.make_loss`).
+no return crosses an episode boundary; at the end of a batch it is cut short (a shorter return
+whose bootstrap covers the rest, not a truncated one). As in Rainbow, the returns are not
+corrected for the exploratory actions inside the window (the usual price of faster credit).
+TorchRL's ``MultiStep`` postproc does the same for one world-level reward; here rewards are per
+agent (``[*B, T, N, 1]`` under ``("next", "agents", ...)``) and ``DQNLoss``'s TD(0) estimator
+reads the per-agent ``steps_to_next_obs`` key instead
+(see :func:`ergn_rl.training.builders.make_loss`).
 
 | reads                                            | writes                                 |
 |--------------------------------------------------|----------------------------------------|
