@@ -27,6 +27,7 @@ from tests.conftest import compose
     ("env.batch=0", "env.batch"), ("device=tpu", "device"), ("seed=-1", "seed"),
     ("collector.workers=0", "collector.workers"), ("logger.backend=mlflow", "logger.backend"),
     ("train.lr_end=0", "train.lr_end"), ("train.rescuer_bonus_end=-1", "train.rescuer_bonus_end"),
+    ("train.stranded_bonus=-5", "train.stranded_bonus"),
 ])
 def test_invalid_values_name_the_field(override, field):
     with pytest.raises(ValueError, match=field.replace(".", r"\.")):
@@ -412,8 +413,10 @@ def test_rescue_credit_goes_to_the_rescuer_and_the_penalty_to_a_uav_stranded_alo
                      "next": {"done": torch.zeros(1, 1, dtype=torch.bool),
                               "terminated": torch.zeros(1, 1, dtype=torch.bool),
                               "repaired": torch.tensor([[2]]), "agents": after}}, [1])
-    done = AgentDone(1.0, rescuer_bonus=10.0, strand_penalty=7.0, rescue_d2=1, energy_cost=1)
-    rescues, stranded = done.rescue_credit(td)
+    done = AgentDone(1.0, rescuer_bonus=10.0, strand_penalty=7.0, rescue_d2=1, energy_cost=1,
+                     stranded_bonus=5.0)
+    rescues, revives, stranded = done.rescue_credit(td)
     assert rescues.tolist() == [[2, 0, 0, 0]] and stranded.tolist() == [[False, False, True, False]]
+    assert revives.tolist() == [[1, 0, 0, 0]]  # 1 was faulty before the step; 3 ran dry in it
     out = done(td)["next", "agents", "train_reward"]
-    torch.testing.assert_close(out, torch.tensor([[[20.0], [0.0], [-7.0], [0.0]]]))
+    torch.testing.assert_close(out, torch.tensor([[[25.0], [0.0], [-7.0], [0.0]]]))

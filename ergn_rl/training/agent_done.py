@@ -8,7 +8,7 @@ The TD target also reads a *training reward*, derived here from the environment'
     r'_i = r_i - (1 - global_weight) * (explored - L*L) / global_scale
     train_reward_i = scale * ((1 - team) * r'_i + team * mean_j r'_j + rescue_bonus * new_repairs
                               + partner_bonus * paired_i + rescuer_bonus * rescues_i
-                              - strand_penalty * stranded_i)
+                              + stranded_bonus * revives_i - strand_penalty * stranded_i)
 
 ``team`` mixes each UAV's reward with the swarm's mean (so a rescuer shares the rescued UAV's
 later discoveries) and ``rescue_bonus`` pays every UAV of a world for each repair event in it.
@@ -17,7 +17,9 @@ later discoveries) and ``rescue_bonus`` pays every UAV of a world for each repai
 at once if it ran dry: ``partner_bonus`` is a dense signal for the side-by-side pairs that keep a
 swarm alive, where ``rescue_bonus`` only pays at the (rare, delayed) repair itself.
 The last two terms give a repair's credit to the UAVs whose actions made it: ``rescues_i`` counts
-the UAVs repaired this step within rescue range of UAV i (a rescuer: healthy after spending), and
+the UAVs repaired this step within rescue range of UAV i (a rescuer: healthy after spending),
+``revives_i`` the ones among them that were already faulty when the step began (a stranded UAV
+reached, not a partner caught in the step it ran dry: hovering pairs earn that one for free), and
 ``stranded_i`` is 1 when UAV i ran dry this step and nobody repaired it (a fault far from help,
 usually for good: the learned swarms lose most UAVs that way in the first wave, steps 20-40).
 A repaired UAV is one healthy after the step whose energy before it was ``<= energy_cost``.
@@ -53,6 +55,8 @@ class AgentDone:
         partner_bonus: reward (environment units) per step to each healthy UAV with a healthy
             partner within rescue range.
         rescuer_bonus: reward (environment units) to a rescuer per UAV it repaired this step.
+        stranded_bonus: extra reward (environment units) to a rescuer per UAV it repaired that
+            was already faulty when the step began.
         strand_penalty: penalty (environment units) to a UAV that ran dry unrepaired.
         rescue_d2: the rescue range as a squared integer distance (``floor(rescue_range**2)``).
         energy_cost: the scenario's energy spent per step (tells who ran dry).
@@ -75,7 +79,7 @@ class AgentDone:
                  rescue_bonus: float = 0.0, global_weight: float = 1.0, cells: int = 900,
                  global_scale: float = 100.0, partner_bonus: float = 0.0,
                  rescuer_bonus: float = 0.0, strand_penalty: float = 0.0,
-                 rescue_d2: int = 1, energy_cost: int = 1) -> None:
+                 rescue_d2: int = 1, energy_cost: int = 1, stranded_bonus: float = 0.0) -> None:
         self.reward_scale = float(reward_scale)
         self.global_weight = float(global_weight)
         self.cells = int(cells)
@@ -85,6 +89,7 @@ class AgentDone:
         self.partner_bonus = float(partner_bonus)
         self.rescuer_bonus = float(rescuer_bonus)
         self.strand_penalty = float(strand_penalty)
+        self.stranded_bonus = float(stranded_bonus)
         self.rescue_d2 = int(rescue_d2)
         self.energy_cost = int(energy_cost)
 
@@ -106,10 +111,11 @@ class AgentDone:
             reward = reward + self.rescue_bonus * new_repairs.unsqueeze(-2).to(reward.dtype)
         if self.partner_bonus:
             reward = reward + self.partner_bonus * self.paired(nxt).unsqueeze(-1).to(reward.dtype)
-        if self.rescuer_bonus or self.strand_penalty:
-            rescues, stranded = self.rescue_credit(td)
-            reward = (reward + self.rescuer_bonus * rescues.unsqueeze(-1).to(reward.dtype)
-                      - self.strand_penalty * stranded.unsqueeze(-1).to(reward.dtype))
+        if self.rescuer_bonus or self.stranded_bonus or self.strand_penalty:
+            rescues, revives, stranded = (x.unsqueeze(-1).to(reward.dtype)
+                                          for x in self.rescue_credit(td))
+            reward = (reward + self.rescuer_bonus * rescues + self.stranded_bonus * revives
+                      - self.strand_penalty * stranded)
         agents.set("train_reward", reward * self.reward_scale)
         return td
 
@@ -126,13 +132,16 @@ class AgentDone:
         return healthy & (self.in_range(state) & healthy.unsqueeze(-2)).any(-1)
 
     def rescue_credit(self, td: TensorDictBase) -> tuple:
-        """``(rescues, stranded)`` ``[*B, N]``: UAVs each one repaired this step (long), and
-        whether it ran dry unrepaired (bool)."""
+        """``(rescues, revives, stranded)`` ``[*B, N]``: UAVs each one repaired this step (long),
+        how many of those were faulty when the step began (long), and whether it ran dry
+        unrepaired (bool)."""
         nxt = td.get("next")
         low = td.get(("agents", "energy")) <= self.energy_cost  # dry after spending, or faulty
+        was_healthy = td.get(("agents", "status"))
         healthy = nxt.get(("agents", "status"))
         repaired = healthy & low
         rescuer = healthy & ~low
-        rescues = (self.in_range(nxt) & repaired.unsqueeze(-2)).sum(-1) * rescuer
-        ran_dry = low & td.get(("agents", "status"))
-        return rescues, ran_dry & ~healthy
+        near = self.in_range(nxt)
+        rescues = (near & repaired.unsqueeze(-2)).sum(-1) * rescuer
+        revives = (near & (repaired & ~was_healthy).unsqueeze(-2)).sum(-1) * rescuer
+        return rescues, revives, low & was_healthy & ~healthy

@@ -237,6 +237,7 @@ def make_postproc(train: DictConfig, env: DictConfig) -> AgentDone:
                      global_weight=train.global_weight, cells=scenario.n_cells,
                      global_scale=scenario.global_scale, partner_bonus=train.partner_bonus,
                      rescuer_bonus=train.rescuer_bonus, strand_penalty=train.strand_penalty,
+                     stranded_bonus=train.get("stranded_bonus", 0.0),
                      rescue_d2=scenario.rescue_d2, energy_cost=scenario.energy_cost)
 
 

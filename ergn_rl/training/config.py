@@ -95,8 +95,9 @@ def validate_train(train: DictConfig) -> None:
            "a number > 0", train.reward_scale)
     _check(_is_num(train.team_reward) and 0 <= train.team_reward <= 1, "train.team_reward",
            "a number in [0, 1]", train.team_reward)
-    for field in ("rescue_bonus", "partner_bonus", "rescuer_bonus", "strand_penalty"):
-        v = train.get(field)
+    for field in ("rescue_bonus", "partner_bonus", "rescuer_bonus", "strand_penalty",
+                  "stranded_bonus"):
+        v = train.get(field, 0.0 if field == "stranded_bonus" else None)  # older runs lack it
         _check(_is_num(v) and v >= 0, f"train.{field}", "a number >= 0", v)
     end = train.get("rescuer_bonus_end")
     _check(end is None or (_is_num(end) and end >= 0), "train.rescuer_bonus_end",
