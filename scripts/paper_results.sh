@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
-# Regenerates every number and figure of docs/results.md on a 2-core CPU (the 14-run,
-# 800,000-world-step sweep about 1 h 45 min, selection and evaluation about 35 min).
-#   bash scripts/paper_results.sh [SWEEP_DIR]                          everything: 4 variants x seeds
-#                                                                      0-2, and ERGN-LSTM seeds 3-4
-#   SEEDS=0,1,2,3,4 LSTM_SEEDS= ARGS=train.n_step=1 \
-#     bash scripts/paper_results.sh DIR                                the fourth report's 20 runs
+# Regenerates every number and figure of docs/results.md on a 2-core CPU (the 20-run,
+# 800,000-world-step sweep about 2 h 40 min, selection and evaluation about 45 min).
+#   bash scripts/paper_results.sh [SWEEP_DIR]                          everything: 4 variants x
+#                                                                      seeds 0-4
+#   SEEDS=0,1,2 LSTM_SEEDS=3,4 bash scripts/paper_results.sh DIR       the fifth report's 14 runs
+#   ARGS=train.n_step=1 bash scripts/paper_results.sh DIR              the fourth report's 20 runs
 #   ARGS="train.gamma=0.9" bash scripts/paper_results.sh DIR           extra settings for every run
 #   TRAIN_ONLY=1 ALGOS=dqn,dgn bash scripts/paper_results.sh DIR        trains part of the sweep
 #   FRAMES=600000 EXTEND_TO=800000 bash scripts/paper_results.sh DIR    the second report's schedule
@@ -16,8 +16,8 @@ PY=${PY:-.venv/bin/python}
 SWEEP=${1:-multirun/paper}
 FRAMES=${FRAMES:-800000}
 ALGOS=${ALGOS:-dqn,dgn,ergn,ergn_lstm}
-SEEDS=${SEEDS:-0,1,2}
-LSTM_SEEDS=${LSTM_SEEDS-3,4}  # extra ERGN-LSTM seeds (the paper's floor is about it); empty: none
+SEEDS=${SEEDS:-0,1,2,3,4}
+LSTM_SEEDS=${LSTM_SEEDS:-}    # extra ERGN-LSTM seeds only (the fifth report: 3,4 with SEEDS=0,1,2)
 ARGS=${ARGS:-}                # extra overrides for every training run
 
 # 1. training: the variants x SEEDS, two jobs at a time (joblib launcher), one thread each;
