@@ -16,7 +16,7 @@ later discoveries) and ``rescue_bonus`` pays every UAV of a world for each repai
 ``rescue_range`` of it (squared distance ``<= rescue_d2``), i.e. a partner that would rescue it
 at once if it ran dry: ``partner_bonus`` is a dense signal for the side-by-side pairs that keep a
 swarm alive, where ``rescue_bonus`` only pays at the (rare, delayed) repair itself.
-The last two terms give a repair's credit to the UAVs whose actions made it: ``rescues_i`` counts
+The last three terms give a repair's credit to the UAVs whose actions made it: ``rescues_i`` counts
 the UAVs repaired this step within rescue range of UAV i (a rescuer: healthy after spending),
 ``revives_i`` the ones among them that were already faulty when the step began (a stranded UAV
 reached, not a partner caught in the step it ran dry: hovering pairs earn that one for free), and
@@ -34,7 +34,7 @@ rescue_bonus=0, global_weight=1`` the target is the paper's per-UAV reward (time
 | ``("next", "agents", "reward")``         | ``("next", "agents", "train_reward")``          |
 | ``"repaired"``, ``("next", "repaired")`` |                                               |
 | ``("next", "agents", "position" / "status")`` (partner, rescuer, strand) |           |
-| ``("agents", "energy")`` (before the step: rescuer, strand) |                          |
+| ``("agents", "energy" / "status")`` (before the step: rescuer, revive, strand) |       |
 | ``("next", "coverage")`` (global_weight)|                                               |
 """
 
