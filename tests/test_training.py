@@ -420,3 +420,11 @@ def test_rescue_credit_goes_to_the_rescuer_and_the_penalty_to_a_uav_stranded_alo
     assert revives.tolist() == [[1, 0, 0, 0]]  # 1 was faulty before the step; 3 ran dry in it
     out = done(td)["next", "agents", "train_reward"]
     torch.testing.assert_close(out, torch.tensor([[[25.0], [0.0], [-7.0], [0.0]]]))
+
+
+def test_the_reward_terms_reach_the_postproc_from_the_config():
+    cfg = compose(["train.stranded_bonus=7", "train.strand_penalty=2"])
+    done = B.make_postproc(cfg.train, cfg.env)
+    assert (done.stranded_bonus, done.strand_penalty, done.rescuer_bonus) == (7.0, 2.0, 30.0)
+    del cfg.train.stranded_bonus  # a run saved before the field existed
+    assert B.make_postproc(cfg.train, cfg.env).stranded_bonus == 0.0
