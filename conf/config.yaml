@@ -46,7 +46,7 @@ train:
                            # within rescue range (a dense signal for rescue pairs)
   rescuer_bonus: 30.0      # TD-target bonus to a rescuer per UAV it repaired this step (3 new cells)
   rescuer_bonus_end: null  # anneal rescuer_bonus linearly to this by total_frames (as lr_end); null = constant
-  stranded_bonus: 0.0      # extra TD-target bonus to a rescuer per repaired UAV that was already
+  stranded_bonus: 30.0     # extra TD-target bonus to a rescuer per repaired UAV that was already
                            # faulty when the step began (a stranded UAV reached, not a same-step catch)
   strand_penalty: 0.0      # TD-target penalty to a UAV that ran dry and was not repaired
   global_weight: 1.0       # weight of the global term (explored - L*L) / global_scale in the TD target

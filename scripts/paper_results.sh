@@ -2,9 +2,12 @@
 # Regenerates every number and figure of docs/results.md on a 2-core CPU (the 20-run,
 # 800,000-world-step sweep about 2 h 40 min, selection and evaluation about 45 min).
 #   bash scripts/paper_results.sh [SWEEP_DIR]                          everything: 4 variants x
-#                                                                      seeds 0-4
-#   SEEDS=0,1,2 LSTM_SEEDS=3,4 bash scripts/paper_results.sh DIR       the fifth report's 14 runs
-#   ARGS=train.n_step=1 bash scripts/paper_results.sh DIR              the fourth report's 20 runs
+#                                                                      seeds 0-4, current defaults
+#   ARGS=train.stranded_bonus=0 bash scripts/paper_results.sh DIR      the sixth report's 20 runs
+#   SEEDS=0,1,2 LSTM_SEEDS=3,4 ARGS=train.stranded_bonus=0 \
+#     bash scripts/paper_results.sh DIR                                the fifth report's 14 runs
+#   ARGS="train.n_step=1 train.stranded_bonus=0" \
+#     bash scripts/paper_results.sh DIR                                the fourth report's 20 runs
 #   ARGS="train.gamma=0.9" bash scripts/paper_results.sh DIR           extra settings for every run
 #   TRAIN_ONLY=1 ALGOS=dqn,dgn bash scripts/paper_results.sh DIR        trains part of the sweep
 #   FRAMES=600000 EXTEND_TO=800000 bash scripts/paper_results.sh DIR    the second report's schedule
