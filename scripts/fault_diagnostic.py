@@ -19,30 +19,29 @@ is repaired in the same step and never shows as faulty):
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
+from ergn_rl.policies.scripted import SCRIPTED
 from ergn_rl.training import builders as B
 
+CONF = Path(__file__).resolve().parents[1] / "conf"
 BINS = (0.0, 1.0, 4.0, 8.0, 15.0, float("inf"))
 
 
 def load(policy: str, episodes: int, seed: int):
-    """``(policy, env)`` for a checkpoint path or a scripted policy's name."""
-    if policy in ("random", "frontier"):
-        from omegaconf import OmegaConf
+    """``(policy, env)`` for a checkpoint path or a scripted policy's name, loaded as
+    ``ergn_rl.evaluate`` loads them (its config, its :func:`~ergn_rl.evaluate.load_policy`)."""
+    from hydra import compose, initialize_config_dir
 
-        from ergn_rl.policies.scripted import make_scripted_policy
+    from ergn_rl.evaluate import load_policy
 
-        scenario = B.env_kwargs(OmegaConf.load("conf/env/paper.yaml"))
-        env = B.make_env(scenario, episodes, "cpu", seed, ())
-        return make_scripted_policy(policy, env.base_env), env
-    from ergn_rl.training.checkpoint import config_of, load_checkpoint
-
-    ckpt = load_checkpoint(policy, map_location="cpu")
-    scenario = B.env_kwargs(config_of(ckpt).env)
-    net, primers = B.make_policy_from_checkpoint(ckpt, scenario, "cpu")
+    overrides = [f"algo={policy}"] if policy in SCRIPTED else [f"checkpoint={policy}"]
+    with initialize_config_dir(str(CONF), version_base="1.3"):
+        cfg = compose("evaluate", overrides=overrides)
+    net, scenario, primers, _ = load_policy(cfg, overrides, "cpu")
     return net, B.make_env(scenario, episodes, "cpu", seed, primers)
 
 
