@@ -1,8 +1,10 @@
-"""Property tests of the UAV environment against a plain-Python reference of SCENARIO.md.
+"""Property tests of the UAV environment against a plain-Python reference of the rules contract
+in docs/environment.md.
 
 The reference (:class:`RefWorld`) is written for clarity, one world and one UAV at a time, straight
 from the rules; the vectorised environment must match it exactly (integers) or to float rounding
-(rewards, observations) on random small configurations and random action sequences.
+(rewards, observations) on random small configurations (observation switches included) and random
+action sequences.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ SETTINGS = settings(max_examples=40, deadline=None, derandomize=True,
 
 
 class RefWorld:
-    """One world, the rules of SCENARIO.md written out literally."""
+    """One world, the rules of docs/environment.md written out literally."""
 
     def __init__(self, cfg: dict, positions, energies):
         self.cfg = cfg
@@ -127,20 +129,25 @@ class RefWorld:
                 for dy in range(-v, v + 1):
                     c = (x + dx, y + dy)
                     o.append(float(self.explored[c]) if self.on_map(*c) else -1.0)
-            nb = [0.0] * 34
+            near_offsets = cfg.get("near_offsets", True)
+            per_status = 17 if near_offsets else 9
+            nb = [0.0] * (2 * per_status)
             far = [(sx, sy) for sx in (-1, 0, 1) for sy in (-1, 0, 1) if (sx, sy) != (0, 0)]
             for j in range(n):
                 if adj[i, j]:
                     dx, dy = self.pos[j][0] - x, self.pos[j][1] - y
-                    if abs(dx) <= 1 and abs(dy) <= 1:  # near: the exact offset
+                    sx, sy = int(np.sign(dx)), int(np.sign(dy))
+                    if not near_offsets:  # the direction only, 4 = the same cell
+                        k = (sx + 1) * 3 + (sy + 1)
+                    elif abs(dx) <= 1 and abs(dy) <= 1:  # near: the exact offset
                         k = (dx + 1) * 3 + (dy + 1)
                     else:  # far: the direction
-                        k = 9 + far.index((int(np.sign(dx)), int(np.sign(dy))))
-                    nb[(0 if self.energy[j] > 0 else 17) + k] += 1.0 / n
+                        k = 9 + far.index((sx, sy))
+                    nb[(0 if self.energy[j] > 0 else per_status) + k] += 1.0 / n
             o += nb
             rects = [(x - r, x + r, y + 1, y + r), (x - r, x + r, y - r, y - 1),
                      (x - r, x - 1, y - r, y + r), (x + 1, x + r, y - r, y + r)]
-            for x0, x1, y0, y1 in rects:
+            for x0, x1, y0, y1 in (rects if cfg.get("frontier_sensors", True) else ()):
                 cells = [(a, b) for a in range(max(0, x0), min(L - 1, x1) + 1)
                          for b in range(max(0, y0), min(L - 1, y1) + 1)]
                 o.append(sum(not self.explored[c] for c in cells) / len(cells) if cells else 0.0)
@@ -194,7 +201,8 @@ def configs(draw):
         barrier_penalty=draw(st.sampled_from([10.0, 0.0, 2.5])),
         global_scale=draw(st.sampled_from([100.0, 7.0, 1.0])),
         view_radius=draw(st.integers(0, 2)), sense_radius=draw(st.integers(0, 3)),
-        beacon_radius=draw(st.integers(0, 4)),
+        beacon_radius=draw(st.integers(0, 4)), frontier_sensors=draw(st.booleans()),
+        near_offsets=draw(st.booleans()),
     )
 
 
@@ -347,3 +355,103 @@ def test_summed_area_table_stays_exact(explore_radius):
     for _ in range(20):
         td = env.step_mdp(env.rand_step(td))
         assert torch.equal(env._s.sat, sat_from_explored(env.explored))
+
+
+SWITCHES = [dict(frontier_sensors=f, near_offsets=n, beacon_radius=rb)
+            for f in (True, False) for n in (True, False) for rb in (0, 3)]
+
+
+@SETTINGS
+@given(size=st.integers(1, 40), view_radius=st.integers(0, 3), extra_bits=st.integers(0, 2),
+       switches=st.sampled_from(SWITCHES))
+def test_layout_and_obs_dim_agree_for_every_switch_combination(size, view_radius, extra_bits,
+                                                               switches):
+    """The layout tiles ``0..obs_dim`` in order, has exactly the switched-on features with their
+    lengths, and ``observation_dim``, ``observation_layout`` and the env (its spec and its
+    output) agree on it."""
+    from ergn_rl.envs import observation_dim, observation_layout
+
+    bits = max(1, (size - 1).bit_length()) + extra_bits
+    fields = dict(size=size, view_radius=view_radius, position_bits=bits, **switches)
+    layout = observation_layout(**fields, uavs=1, comm_range=2.0)  # other fields are ignored
+    per_status = 17 if switches["near_offsets"] else 9
+    want = [("energy", 1), ("status", 1), ("x_bits", bits), ("y_bits", bits),
+            ("patch", (2 * view_radius + 1) ** 2), ("healthy_neighbours", per_status),
+            ("faulty_neighbours", per_status)]
+    want += [("frontier", 4)] * switches["frontier_sensors"]
+    want += [("beacons", 6)] * (switches["beacon_radius"] > 0)
+    assert [(name, b - a) for name, a, b in layout] == want
+    assert [a for _, a, _ in layout] == [0] + [b for _, _, b in layout[:-1]]
+    dim = (2 + 2 * bits + (2 * view_radius + 1) ** 2 + 2 * per_status
+           + 4 * switches["frontier_sensors"] + 6 * (switches["beacon_radius"] > 0))
+    assert layout[-1][2] == dim == observation_dim(**fields)
+    assert UAVExplorationEnv.observation_dim(**fields, max_steps=3) == dim
+    env = UAVExplorationEnv(**fields, uavs=1, batch_size=[2], seed=0)
+    assert env.obs_dim == dim and env.observation_layout == layout
+    assert env.observation_spec["agents", "observation"].shape == (2, 1, dim)
+    assert env.reset()["agents", "observation"].shape == (2, 1, dim)
+
+
+def merged_direction_counts(counts: torch.Tensor) -> torch.Tensor:
+    """``[..., 17]`` near/far counts of one status -> the ``[..., 9]`` direction-only counts:
+    direction ``(sx+1)*3 + (sy+1)`` sums the near offset of that index (the exact offset of a
+    neighbour one cell away is its direction) and, except for the same cell, the far bucket of
+    that direction."""
+    far = [(sx, sy) for sx in (-1, 0, 1) for sy in (-1, 0, 1) if (sx, sy) != (0, 0)]
+    out = counts[..., :9].clone()
+    for k, (sx, sy) in enumerate(far):
+        out[..., (sx + 1) * 3 + (sy + 1)] += counts[..., 9 + k]
+    return out
+
+
+def reduced_observation(full: torch.Tensor, layout: dict, frontier_sensors: bool,
+                        near_offsets: bool, beacons: bool) -> torch.Tensor:
+    """The full observation (every switch on) with the switched-off columns removed (and the
+    near/far counts merged by direction)."""
+    parts = []
+    for name, (a, b) in layout.items():
+        col = full[..., a:b]
+        if name.endswith("_neighbours") and not near_offsets:
+            col = merged_direction_counts(col)
+        if (name == "frontier" and not frontier_sensors) or (name == "beacons" and not beacons):
+            continue
+        parts.append(col)
+    return torch.cat(parts, -1)
+
+
+@SETTINGS
+@given(cfg=configs(), switches=st.sampled_from(SWITCHES), data=st.data())
+def test_switching_features_off_removes_their_columns(cfg, switches, data):
+    """Same world, same actions: an env with features switched off emits the full env's
+    observation without those columns (direction counts = near + far counts with
+    ``near_offsets=False``), and every other value unchanged."""
+    batch = 2
+    cfg = {**cfg, "beacon_radius": max(cfg["beacon_radius"], 1)}
+    pos, energy = given_state(cfg, batch, data.draw)
+    start = TensorDict({"agents": {"position": pos, "energy": energy}}, batch_size=[batch])
+    full = UAVExplorationEnv(**{**cfg, "frontier_sensors": True, "near_offsets": True},
+                             batch_size=[batch], seed=0)
+    part = UAVExplorationEnv(**{**cfg, **switches, "beacon_radius": (
+        cfg["beacon_radius"] if switches["beacon_radius"] else 0)}, batch_size=[batch], seed=0)
+    layout = {name: (a, b) for name, a, b in full.observation_layout}
+    td_full = full.reset(start.clone(), set_state=True)
+    td_part = part.reset(start.clone(), set_state=True)
+    n = batch * cfg["uavs"]
+    for _ in range(data.draw(st.integers(0, 8)) + 1):
+        want = reduced_observation(td_full["agents", "observation"], layout,
+                                   switches["frontier_sensors"], switches["near_offsets"],
+                                   switches["beacon_radius"] > 0)
+        torch.testing.assert_close(td_part["agents", "observation"], want, rtol=0, atol=1e-6)
+        for key in td_full.keys(True, True):
+            if key not in (("agents", "observation"), ("next", "agents", "observation")):
+                assert torch.equal(td_full[key], td_part[key]), key
+        act = torch.tensor(data.draw(st.lists(st.integers(0, 4), min_size=n, max_size=n)))
+        act = act.view(batch, cfg["uavs"])
+        td_full = full.step_mdp(full.step(td_full.set(("agents", "action"), act)))
+        td_part = part.step_mdp(part.step(td_part.set(("agents", "action"), act.clone())))
+
+
+def test_without_frontier_sensors_no_summed_area_table_is_kept():
+    env = UAVExplorationEnv(size=9, uavs=4, batch_size=[3], seed=0, frontier_sensors=False)
+    env.rollout(5)
+    assert env._s.sat is None and not env._tables.frontier

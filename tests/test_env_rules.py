@@ -1,4 +1,5 @@
-"""Hand-worked cases of the scenario rules (SCENARIO.md, "One step, in this order").
+"""Hand-worked cases of the rules contract (docs/environment.md, "One step, in this order", and
+the observation layout).
 
 Each test sets a world up through reset with given positions and energies, steps it with chosen
 actions and checks the numbers worked out by hand. Actions: 0 forward (y+1), 1 backward (y-1),
@@ -323,3 +324,63 @@ def test_beacons_point_to_the_nearest_healthy_and_faulty_uav_in_reach():
     b = td["next", "agents", "observation"][:, 59:]
     torch.testing.assert_close(b[0], torch.tensor([0, 0, 0, 0.4, 0.8, 1]))
     torch.testing.assert_close(b[1], torch.tensor([-0.4, -0.8, 1, 0, 0, 0]))
+
+
+def test_direction_only_neighbours_by_hand():
+    """``near_offsets=False``: 9 buckets per status by ``(sign dx + 1) * 3 + (sign dy + 1)``,
+    4 = the same cell; the same world as :func:`test_observation_by_hand`."""
+    env, td = make([[5, 29], [5, 27], [6, 28], [9, 29]], [40, 0, 10, 20], size=30,
+                   near_offsets=False)
+    assert env.obs_dim == 59 - 16 == UAVExplorationEnv.observation_dim(near_offsets=False)
+    o = td["agents", "observation"][0].tolist()
+    healthy, faulty = o[21:30], o[30:39]
+    # UAV 2 at (+1, -1): direction 2*3 + 0 = 6; UAV 3 at (+4, 0): 2*3 + 1 = 7
+    assert healthy == pytest.approx([0] * 6 + [0.25, 0.25, 0])
+    assert faulty == pytest.approx([0, 0, 0, 0.25, 0, 0, 0, 0, 0])  # UAV 1 at (0, -2): 1*3 + 0
+    assert o[39:43] == pytest.approx([0.0, 53 / 55, 1.0, 28 / 30])  # the frontier follows
+    assert [name for name, _, _ in env.observation_layout][-3:] == [
+        "healthy_neighbours", "faulty_neighbours", "frontier"]
+
+
+def test_paper_observation_by_hand():
+    """Frontier sensors off, direction-only neighbours, no beacons: 2 + 2*3 + 9 + 18 = 35 values.
+    UAV 0 (healthy) and 1 (faulty) share (2, 2); UAV 2 is at (0, 4), distance sqrt(8) <= 4."""
+    env, td = make([[2, 2], [2, 2], [0, 4]], [10, 0, 20], frontier_sensors=False,
+                   near_offsets=False)
+    assert env.obs_dim == 35
+    assert env.observation_layout == [("energy", 0, 1), ("status", 1, 2), ("x_bits", 2, 5),
+                                      ("y_bits", 5, 8), ("patch", 8, 17),
+                                      ("healthy_neighbours", 17, 26),
+                                      ("faulty_neighbours", 26, 35)]
+    third = 1 / 3
+    patch = [0, 0, 0, 0, 1, 0, 0, 0, 0]  # only the own cell is explored around (2, 2)
+    want = [
+        # energy 10 / 40, healthy, x = 010, y = 010; healthy UAV 2 at (-2, +2): direction
+        # 0*3 + 2 = 2; faulty UAV 1 on the same cell: 4
+        [0.25, 1, 0, 1, 0, 0, 1, 0, *patch, 0, 0, third, 0, 0, 0, 0, 0, 0,
+         0, 0, 0, 0, third, 0, 0, 0, 0],
+        # the faulty UAV sees UAV 0 on its cell (4) and UAV 2 (2), both healthy
+        [0.0, 0, 0, 1, 0, 0, 1, 0, *patch, 0, 0, third, 0, third, 0, 0, 0, 0, *[0] * 9],
+        # energy 20 / 40, x = 000, y = 100; x = -1 and y = 5 are off the map; UAV 0 at
+        # (+2, -2): direction 2*3 + 0 = 6; faulty UAV 1 likewise
+        [0.5, 1, 0, 0, 0, 1, 0, 0, -1, -1, -1, 0, 1, -1, 0, 0, -1,
+         0, 0, 0, 0, 0, 0, third, 0, 0, 0, 0, 0, 0, 0, 0, third, 0, 0],
+    ]
+    assert td["agents", "observation"].tolist() == [pytest.approx(row) for row in want]
+    # UAV 2 moves down to (0, 3): the others are now at (+2, -1), still direction 6, and UAV 0
+    # has rescued UAV 1 on its cell, so both count as healthy
+    nxt, _ = step(env, td, [HOVER, HOVER, BACK])
+    assert nxt["agents", "status"].tolist() == [True, True, True]
+    o = nxt["agents", "observation"][2].tolist()
+    assert o[8:17] == [-1, -1, -1, 0, 1, 1, 0, 0, 0]  # (0, 4) above it is explored now
+    assert o[17:] == pytest.approx([0] * 6 + [2 * third, 0, 0] + [0] * 9)
+
+
+def test_frontier_sensors_off_drops_the_four_columns():
+    """The full hand-worked observation without its frontier columns 55..58."""
+    positions, energies = [[5, 29], [5, 27], [6, 28], [9, 29]], [40, 0, 10, 20]
+    full = make(positions, energies, size=30, beacon_radius=5)[1]["agents", "observation"]
+    env, td = make(positions, energies, size=30, beacon_radius=5, frontier_sensors=False)
+    assert env.obs_dim == 61 and env.observation_layout[-1] == ("beacons", 55, 61)
+    assert torch.equal(td["agents", "observation"],
+                       torch.cat([full[:, :55], full[:, 59:]], 1))

@@ -214,10 +214,23 @@ def test_integral_float_actions_are_accepted():
     (dict(barrier_penalty=-1.0), "barrier_penalty"),
     (dict(batch_size=[0]), "batch_size"),
     (dict(render_mode="human"), "render_mode"),
+    (dict(frontier_sensors="false"), r"frontier_sensors must be a boolean \(true \| false\)"),
+    (dict(frontier_sensors=0), "frontier_sensors"),
+    (dict(near_offsets=None), r"near_offsets must be a boolean \(true \| false\)"),
+    (dict(near_offsets=1), "near_offsets"),
 ])
 def test_invalid_config(kwargs, match):
     with pytest.raises(ValueError, match=match):
         UAVExplorationEnv(**kwargs)
+
+
+def test_observation_switches_accept_booleans_only():
+    from ergn_rl.envs import observation_dim
+
+    assert UAVExplorationEnv(frontier_sensors=np.bool_(False)).config.frontier_sensors is False
+    assert UAVExplorationEnv(near_offsets=False).obs_dim == observation_dim(near_offsets=False)
+    with pytest.raises(ValueError, match="near_offsets"):
+        observation_dim(near_offsets="no")
 
 
 def test_config_accepts_integral_floats_and_list_configs():

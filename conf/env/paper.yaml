@@ -1,4 +1,4 @@
-# The paper's scenario (SCENARIO.md defaults). Every rule parameter is a field here.
+# The paper's scenario (the defaults of docs/environment.md). Every rule parameter is a field here.
 size: 30               # L: the map is L x L cells
 uavs: 10               # N: number of UAVs
 max_steps: 200         # episode length
@@ -18,4 +18,6 @@ position_bits: 6       # bits of the binary x and y codes (null: ceil(log2 size)
                        # at L = 30 run on maps up to 64 x 64 (evaluate env.size=40)
 beacon_radius: 15      # reach of the nearest-healthy / nearest-faulty UAV beacons in the observation
                        # (0: off; they reach past comm_range, so lost UAVs stay findable)
+frontier_sensors: true # the 4 unexplored-fraction sensors in the observation (false: left out, no summed-area table)
+near_offsets: true     # neighbours within one cell at their exact offset + 8 far directions (false: 8 directions + same cell)
 batch: 32              # worlds stepped in parallel by one vectorised environment

@@ -5,7 +5,7 @@ transforms every pipeline uses; ``keys`` names every tensordict entry; ``save_gi
 rendered frames. This package imports nothing else from ``ergn_rl``.
 """
 
-from .config import EnvConfig, observation_dim, validate_config
+from .config import EnvConfig, observation_dim, observation_layout, validate_config
 from .factory import make_env, scenario_fields
 from .keys import NUM_ACTIONS, Action
 from .render import render_frame, save_gif
@@ -22,4 +22,5 @@ __all__ = [
     "EnvConfig",
     "validate_config",
     "observation_dim",
+    "observation_layout",
 ]

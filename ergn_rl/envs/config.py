@@ -1,8 +1,10 @@
-"""Validation of the environment configuration (see ``../shared/SCENARIO.md`` for the fields).
+"""Validation of the environment configuration (``docs/environment.md`` lists the fields).
 
 Every check raises :class:`ValueError` naming the field and what is allowed. Integers are never
-silently truncated: ``1.5`` is an error, ``2.0`` is accepted as ``2``. Hydra's ``ListConfig`` (and
-any other sequence) is accepted for ``energy_init``.
+silently truncated: ``1.5`` is an error, ``2.0`` is accepted as ``2``. Switches are real booleans
+(``true | false``; ``0``, ``1`` and strings are refused). Hydra's ``ListConfig`` (and any other
+sequence) is accepted for ``energy_init``. The observation's layout and length follow from six
+fields (:func:`observation_layout`, :func:`observation_dim`).
 """
 
 from __future__ import annotations
@@ -12,9 +14,16 @@ import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
-__all__ = ["EnvConfig", "validate_config", "observation_dim", "position_bits"]
+__all__ = ["EnvConfig", "validate_config", "observation_dim", "observation_layout",
+           "position_bits"]
+
+#: neighbour buckets per status (healthy, faulty): 9 exact near offsets + 8 far directions, or
+#: (``near_offsets = false``) the 8 directions and the same cell
+BUCKETS_NEAR_FAR = 17
+BUCKETS_DIRECTION = 9
 
 
 def _as_int(name: str, value, *, low: int | None = None, high: int | None = None) -> int:
@@ -63,6 +72,13 @@ def _as_real(name: str, value, *, low: float = 0.0, strict: bool = False,
     return v
 
 
+def _as_bool(name: str, value) -> bool:
+    """``value`` as a Python bool (a ``bool`` or a numpy bool), or a ValueError naming ``name``."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise ValueError(f"{name} must be a boolean (true | false), got {value!r}")
+
+
 def _range_text(low, high) -> str:
     if low is not None and high is not None:
         return f"in [{low}, {high}]"
@@ -100,15 +116,52 @@ def _as_position_bits(size: int, value) -> int:
     return bits
 
 
-def observation_dim(size: int = 30, view_radius: int = 1, position_bits: int | None = None,
-                    beacon_radius: int = 0, **_) -> int:
-    """Length of one UAV's observation for this configuration (59 at the defaults; 6 more with
-    the beacons on)."""
+def _layout(bits: int, view_radius: int, beacon_radius: int, frontier_sensors: bool,
+            near_offsets: bool) -> list[tuple[str, int, int]]:
+    per_status = BUCKETS_NEAR_FAR if near_offsets else BUCKETS_DIRECTION
+    parts = [("energy", 1), ("status", 1), ("x_bits", bits), ("y_bits", bits),
+             ("patch", (2 * view_radius + 1) ** 2), ("healthy_neighbours", per_status),
+             ("faulty_neighbours", per_status)]
+    if frontier_sensors:
+        parts.append(("frontier", 4))
+    if beacon_radius > 0:
+        parts.append(("beacons", 6))
+    out, start = [], 0
+    for name, n in parts:
+        out.append((name, start, start + n))
+        start += n
+    return out
+
+
+def observation_layout(config: EnvConfig | None = None, /, *, size: int = 30,
+                       view_radius: int = 1, position_bits: int | None = None,
+                       beacon_radius: int = 0, frontier_sensors: bool = True,
+                       near_offsets: bool = True, **_) -> list[tuple[str, int, int]]:
+    """``[(name, start, stop), ...]``: where each feature sits in the observation.
+
+    Of an :class:`EnvConfig` when one is given, else of the fields (validated; the other
+    scenario fields are accepted and ignored, so ``observation_layout(**env_fields)`` works).
+    """
+    if config is not None:
+        return _layout(config.bits, config.view_radius, config.beacon_radius,
+                       config.frontier_sensors, config.near_offsets)
     size = _as_int("size", size, low=1)
-    view_radius = _as_int("view_radius", view_radius, low=0)
-    bits = _as_position_bits(size, position_bits)
-    beacons = 6 if _as_int("beacon_radius", beacon_radius, low=0) > 0 else 0
-    return 2 + 2 * bits + (2 * view_radius + 1) ** 2 + 2 * 17 + 4 + beacons
+    return _layout(_as_position_bits(size, position_bits),
+                   _as_int("view_radius", view_radius, low=0),
+                   _as_int("beacon_radius", beacon_radius, low=0),
+                   _as_bool("frontier_sensors", frontier_sensors),
+                   _as_bool("near_offsets", near_offsets))
+
+
+def observation_dim(size: int = 30, view_radius: int = 1, position_bits: int | None = None,
+                    beacon_radius: int = 0, frontier_sensors: bool = True,
+                    near_offsets: bool = True, **_) -> int:
+    """Length of one UAV's observation for this configuration:
+    ``2 + 2 * bits + (2v+1)^2 + 2 * (17 if near_offsets else 9) + 4 * frontier_sensors
+    + 6 * (beacon_radius > 0)`` (59 at the defaults)."""
+    return observation_layout(size=size, view_radius=view_radius, position_bits=position_bits,
+                              beacon_radius=beacon_radius, frontier_sensors=frontier_sensors,
+                              near_offsets=near_offsets)[-1][2]
 
 
 @dataclass(frozen=True)
@@ -136,6 +189,8 @@ class EnvConfig:
     comm_d2: int
     rescue_d2: int
     beacon_radius: int = 0
+    frontier_sensors: bool = True
+    near_offsets: bool = True
 
     @property
     def n_cells(self) -> int:
@@ -152,8 +207,7 @@ class EnvConfig:
 
     @property
     def obs_dim(self) -> int:
-        return observation_dim(self.size, self.view_radius, self.position_bits,
-                               self.beacon_radius)
+        return observation_layout(self)[-1][2]
 
     @property
     def bits(self) -> int:
@@ -211,6 +265,8 @@ def validate_config(
     batch_size=(),
     position_bits=None,
     beacon_radius=0,
+    frontier_sensors=True,
+    near_offsets=True,
 ) -> EnvConfig:
     """Check every field; returns an :class:`EnvConfig` or raises ``ValueError``."""
     size = _as_int("size", size, low=1)
@@ -229,6 +285,8 @@ def validate_config(
     view_radius = _as_int("view_radius", view_radius, low=0)
     sense_radius = _as_int("sense_radius", sense_radius, low=0)
     beacon_radius = _as_int("beacon_radius", beacon_radius, low=0)
+    frontier_sensors = _as_bool("frontier_sensors", frontier_sensors)
+    near_offsets = _as_bool("near_offsets", near_offsets)
     bits = _as_position_bits(size, position_bits)
     batch_size = _as_batch_size(batch_size)
     cap = 2 * n_cells + 1  # above any squared distance on the map
@@ -239,5 +297,5 @@ def validate_config(
         barrier_penalty=barrier_penalty, global_scale=global_scale, view_radius=view_radius,
         sense_radius=sense_radius, position_bits=bits, batch_size=batch_size,
         comm_d2=_sq_threshold(comm_range, cap), rescue_d2=_sq_threshold(rescue_range, cap),
-        beacon_radius=beacon_radius,
+        beacon_radius=beacon_radius, frontier_sensors=frontier_sensors, near_offsets=near_offsets,
     )

@@ -1,8 +1,9 @@
 """The per-UAV local observation: precomputed lookup tables and a vectorised builder.
 
 Layout of one UAV's observation (float32), in this order; ``b = position_bits`` (by default
-``ceil(log2 L)``, at least 1),
-``v = view_radius``, ``R = sense_radius``, ``N = uavs``:
+``ceil(log2 L)``, at least 1), ``v = view_radius``, ``R = sense_radius``, ``N = uavs``.
+Three switches change it: ``near_offsets`` (the neighbour buckets), ``frontier_sensors`` and
+``beacon_radius`` (present or absent); :func:`observation_layout` gives the index ranges.
 
 ==============  ======================  =========================================================
 feature         length (defaults)       content
@@ -14,17 +15,20 @@ y bits          b (5)                   y in binary, most significant bit first,
 patch           (2v+1)^2 (9)            explored map around the UAV at offset ``(dx, dy)``,
                                         index ``(dx+v)*(2v+1) + (dy+v)``: 1 explored,
                                         0 unexplored, -1 off the map
-healthy nbrs    17                      healthy *other* UAVs within ``comm_range``, divided by N:
-                                        9 *near* counts at the exact offset ``(dx+1)*3 + (dy+1)``
-                                        when ``max(|dx|, |dy|) <= 1`` (4 = same cell: the cells
-                                        a rescue can reach are 1, 3, 4, 5, 7), then 8 *far*
-                                        counts by direction ``(sign(dx), sign(dy))`` for the
-                                        others, in the order of ``FAR_DIRECTIONS``
-faulty nbrs     17                      the same for faulty other UAVs
-frontier        4                       fraction of unexplored cells in 4 rectangles of reach R,
-                                        clipped to the map (0 when empty): north ``x-R..x+R,
-                                        y+1..y+R``; south ``x-R..x+R, y-R..y-1``; west
-                                        ``x-R..x-1, y-R..y+R``; east ``x+1..x+R, y-R..y+R``
+healthy nbrs    17 (9 when              healthy *other* UAVs within ``comm_range``, divided by N.
+                near_offsets is         ``near_offsets = true``: 9 *near* counts at the exact
+                false)                  offset ``(dx+1)*3 + (dy+1)`` when ``max(|dx|, |dy|) <=
+                                        1`` (4 = same cell: the cells a rescue can reach are 1,
+                                        3, 4, 5, 7), then 8 *far* counts by direction
+                                        ``(sign(dx), sign(dy))`` for the others, in the order of
+                                        ``FAR_DIRECTIONS``. ``near_offsets = false``: 9 counts by
+                                        ``(sign(dx)+1)*3 + (sign(dy)+1)`` (4 = same cell)
+faulty nbrs     17 (9)                  the same for faulty other UAVs
+frontier        4 (0 when               fraction of unexplored cells in 4 rectangles of reach R,
+                frontier_sensors        clipped to the map (0 when empty; all 0 when R = 0):
+                is false)               north ``x-R..x+R, y+1..y+R``; south ``x-R..x+R,
+                                        y-R..y-1``; west ``x-R..x-1, y-R..y+R``; east
+                                        ``x+1..x+R, y-R..y+R``
 beacons         6 (0 when               with ``beacon_radius = Rb > 0``: the offset to the nearest
                 beacon_radius = 0)      healthy other UAV within Euclidean distance ``Rb`` as
                                         ``dx / Rb, dy / Rb`` and 1 (found), else ``0, 0, 0``;
@@ -38,7 +42,8 @@ which sees the whole map, rescues most of its faults that way).
 
 ``dx``/``dy`` are the other UAV's (or the cell's) coordinates minus this UAV's. North is ``y + 1``
 (action 0). The frontier reads a summed-area table of the unexplored map that the environment
-keeps up to date incrementally (:func:`sat_from_explored` builds it from scratch).
+keeps up to date incrementally (:func:`sat_from_explored` builds it from scratch); without the
+frontier features there is no table.
 
 Everything that depends only on a UAV's cell ``c = x * L + y`` is a precomputed table indexed
 by ``c``; the pairwise neighbour buckets use a table indexed by the relative position.
@@ -48,32 +53,14 @@ from __future__ import annotations
 
 import torch
 
-from .config import EnvConfig
+from .config import EnvConfig, observation_layout
 
 __all__ = ["ObservationTables", "ObservationBuilder", "sat_from_explored", "observation_layout"]
 
 NEAR = 9  # exact offsets with max(|dx|, |dy|) <= 1
 #: (sign(dx), sign(dy)) of the 8 far buckets, in order (SW, W, NW, S, N, SE, E, NE)
 FAR_DIRECTIONS = [(sx, sy) for sx in (-1, 0, 1) for sy in (-1, 0, 1) if (sx, sy) != (0, 0)]
-PER_STATUS = NEAR + len(FAR_DIRECTIONS)  # 17 buckets per status
-N_BUCKETS = 2 * PER_STATUS  # 34: {healthy, faulty} x 17
-NOT_NEIGHBOUR = N_BUCKETS  # pair code of non-neighbours (and of a UAV with itself)
 RESCUER = 64  # pair-code bit: j is healthy (after spending) and within rescue_range of i
-
-
-def observation_layout(cfg: EnvConfig) -> list[tuple[str, int, int]]:
-    """``[(name, start, stop), ...]`` index ranges of the observation for ``cfg``."""
-    b = cfg.bits
-    p = (2 * cfg.view_radius + 1) ** 2
-    parts = [("energy", 1), ("status", 1), ("x_bits", b), ("y_bits", b), ("patch", p),
-             ("healthy_neighbours", PER_STATUS), ("faulty_neighbours", PER_STATUS), ("frontier", 4)]
-    if cfg.beacon_radius > 0:
-        parts.append(("beacons", 6))
-    out, start = [], 0
-    for name, n in parts:
-        out.append((name, start, start + n))
-        start += n
-    return out
 
 
 def sat_from_explored(explored: torch.Tensor) -> torch.Tensor:
@@ -100,89 +87,120 @@ def square_offsets(radius: int) -> tuple[torch.Tensor, torch.Tensor]:
     return off.repeat_interleave(2 * radius + 1), off.repeat(2 * radius + 1)
 
 
+def position_code(xs: torch.Tensor, ys: torch.Tensor, bits: int) -> torch.Tensor:
+    """``[C, 2b]`` float32: x then y of every cell in binary, most significant bit first."""
+    shifts = torch.arange(bits - 1, -1, -1)
+    return torch.cat([(xs[:, None] >> shifts) & 1, (ys[:, None] >> shifts) & 1], 1).float()
+
+
+def patch_index(xs: torch.Tensor, ys: torch.Tensor, size: int, radius: int) -> torch.Tensor:
+    """``[C, (2r+1)^2]`` int64: map index of each patch cell, ``L*L`` (the off-map marker) for
+    cells off the map."""
+    dx, dy = square_offsets(radius)
+    px, py = xs[:, None] + dx, ys[:, None] + dy
+    on = (px >= 0) & (px < size) & (py >= 0) & (py < size)
+    return torch.where(on, px * size + py, size * size)
+
+
+def frontier_tables(xs: torch.Tensor, ys: torch.Tensor, size: int, reach: int):
+    """The four frontier rectangles of every cell as summed-area-table queries.
+
+    Returns ``corners`` ``[C, 12]`` int64 (flat indices ``X * (L+1) + Y`` of the 12 distinct
+    corner points of the 4 half-open rectangles ``[x0, x1) x [y0, y1)``, clipped to ``[0, L]``),
+    ``sign`` ``[12, 4]`` float32 (inclusion-exclusion: ``count = values @ sign``) and
+    ``inv_area`` ``[C, 4]`` float32 (``1 / area``, 0 for an empty rectangle).
+    """
+    def clip(t):
+        return t.clamp(0, size)
+
+    px_ = {"lo": clip(xs - reach), "mid": xs, "next": clip(xs + 1), "hi": clip(xs + reach + 1)}
+    py_ = {"lo": clip(ys - reach), "mid": ys, "next": clip(ys + 1), "hi": clip(ys + reach + 1)}
+    rects = [  # (x0, x1, y0, y1) by name, in the order north, south, west, east
+        ("lo", "hi", "next", "hi"),
+        ("lo", "hi", "lo", "mid"),
+        ("lo", "mid", "lo", "hi"),
+        ("next", "hi", "lo", "hi"),
+    ]
+    points: list[tuple[str, str]] = []
+    sign = torch.zeros(12, 4)
+    for k, (x0, x1, y0, y1) in enumerate(rects):
+        for (px, py), sg in (((x1, y1), 1.0), ((x0, y1), -1.0), ((x1, y0), -1.0),
+                             ((x0, y0), 1.0)):
+            if (px, py) not in points:
+                points.append((px, py))
+            sign[points.index((px, py)), k] += sg
+    assert len(points) == 12
+    corners = torch.stack([px_[a] * (size + 1) + py_[b] for a, b in points], 1)
+    area = torch.stack([(px_[x1] - px_[x0]) * (py_[y1] - py_[y0]) for x0, x1, y0, y1 in rects],
+                       1).to(torch.float64)
+    inv_area = torch.where(area > 0, 1.0 / area.clamp_min(1.0), 0.0).to(torch.float32)
+    return corners, sign, inv_area
+
+
+def pair_code_table(size: int, comm_d2: int, rescue_d2: int, near_offsets: bool) -> torch.Tensor:
+    """``[2 * (2L-1)^2]`` uint8 pair codes indexed by the relative position of j seen from i,
+    ``rel = (dx + L-1) * (2L-1) + (dy + L-1)``, plus ``(2L-1)^2`` when j cannot rescue.
+
+    Within ``comm_range`` the code is j's neighbour bucket: with ``near_offsets`` the exact
+    offset ``(dx+1)*3 + (dy+1)`` when ``max(|dx|, |dy|) <= 1``, else ``NEAR`` + the far direction
+    of ``(sign(dx), sign(dy))`` (0..16); without, ``(sign(dx)+1)*3 + (sign(dy)+1)`` (0..8).
+    Beyond ``comm_range`` it is the bucket count (34, or 18): *not a neighbour*. The first half
+    adds ``RESCUER`` where j is within ``rescue_range``.
+    """
+    span = 2 * size - 1
+    rx = torch.arange(span).repeat_interleave(span) - (size - 1)
+    ry = torch.arange(span).repeat(span) - (size - 1)
+    d2 = rx * rx + ry * ry
+    sign9 = (rx.sign() + 1) * 3 + (ry.sign() + 1)  # 0..8, 4 = same cell
+    if near_offsets:
+        far = NEAR + sign9 - (sign9 > 4).long()  # the 8 non-zero directions -> NEAR..NEAR+7
+        near_cell = (rx.abs() <= 1) & (ry.abs() <= 1)
+        direction = torch.where(near_cell, (rx + 1) * 3 + (ry + 1), far)
+        not_neighbour = 2 * (NEAR + len(FAR_DIRECTIONS))
+    else:
+        direction, not_neighbour = sign9, 2 * 9
+    direction = torch.where(d2 <= comm_d2, direction, not_neighbour)
+    near = d2 <= rescue_d2
+    return torch.cat([direction + RESCUER * near, direction]).to(torch.uint8)
+
+
 class ObservationTables:
     """Lookup tables of the observation, built once per configuration, on ``device``.
 
     Map indices are local to a world whose explored map is stored as ``L*L + 1`` int8 values:
     the cells (``0`` unexplored, ``1`` explored) and one off-map marker (``-1``) at index ``L*L``.
+    ``frontier`` is True when the frontier features are computed (a summed-area table is kept):
+    ``frontier_sensors`` on and ``sense_radius > 0``.
     """
 
     def __init__(self, cfg: EnvConfig, device: torch.device):
         size = cfg.size
-        n_cells = size * size
         self.size = size
         self.n_uavs = cfg.uavs
         self.energy_scale = 1.0 / cfg.energy_norm
         self.layout = {name: (a, b) for name, a, b in observation_layout(cfg)}
         self.obs_dim = cfg.obs_dim
-        bits = cfg.bits
+        lo, hi = self.layout["healthy_neighbours"]
+        self.per_status = hi - lo  # 17, or 9 without near offsets
+        self.n_buckets = 2 * self.per_status
+        self.not_neighbour = self.n_buckets  # bucket of non-neighbours (and of a UAV with itself)
         xs, ys = cell_coords(size)
-        shifts = torch.arange(bits - 1, -1, -1)
-        xb = (xs[:, None] >> shifts) & 1
-        yb = (ys[:, None] >> shifts) & 1
-        self.pos_bits = torch.cat([xb, yb], 1).to(torch.float32).to(device)  # [C, 2b]
-
-        # explored patch: target cell per offset, off-map entries -> the marker (value -1)
-        dx, dy = square_offsets(cfg.view_radius)
-        px, py = xs[:, None] + dx, ys[:, None] + dy
-        on = (px >= 0) & (px < size) & (py >= 0) & (py < size)
-        self.patch_idx = torch.where(on, px * size + py, n_cells).to(device)  # [C, P] int64
-
-        # frontier rectangles as half-open [x0, x1) x [y0, y1), clipped to [0, L]; the 4 rects
-        # use 12 distinct summed-area-table points
-        r = cfg.sense_radius
-
-        def clip(t):
-            return t.clamp(0, size)
-
-        px_ = {"lo": clip(xs - r), "mid": xs, "next": clip(xs + 1), "hi": clip(xs + r + 1)}
-        py_ = {"lo": clip(ys - r), "mid": ys, "next": clip(ys + 1), "hi": clip(ys + r + 1)}
-        rects = [  # (x0, x1, y0, y1) by name, in the order north, south, west, east
-            ("lo", "hi", "next", "hi"),
-            ("lo", "hi", "lo", "mid"),
-            ("lo", "mid", "lo", "hi"),
-            ("next", "hi", "lo", "hi"),
-        ]
-        points: list[tuple[str, str]] = []
-        sign = torch.zeros(12, 4)
-        for k, (x0, x1, y0, y1) in enumerate(rects):
-            for (px, py), sg in (((x1, y1), 1.0), ((x0, y1), -1.0), ((x1, y0), -1.0),
-                                 ((x0, y0), 1.0)):
-                if (px, py) not in points:
-                    points.append((px, py))
-                sign[points.index((px, py)), k] += sg
-        assert len(points) == 12
-        s = size + 1
-        corners = torch.stack([px_[a] * s + py_[b] for a, b in points], 1)  # [C, 12]
-        self.frontier_corners = corners.to(device)
-        area = torch.stack([(px_[x1] - px_[x0]) * (py_[y1] - py_[y0]) for x0, x1, y0, y1 in rects],
-                           1).to(torch.float64)
-        inv = torch.where(area > 0, 1.0 / area.clamp_min(1.0), 0.0)
-        self.frontier_inv_area = inv.to(torch.float32).to(device)  # [C, 4]
-        self.frontier_sign = sign.to(device)  # [12, 4]
-        self.sat_stride = s * s
-
-        # pairwise codes, from a table indexed by the relative position of j seen from i,
-        #   rel = (x_j - x_i + L-1) * (2L-1) + (y_j - y_i + L-1)  (+ rel_span when j cannot rescue):
-        # within comm_range: the near bucket (dx+1)*3 + (dy+1) when max(|dx|, |dy|) <= 1, else
-        # NEAR + the far direction of (sign(dx), sign(dy)); NOT_NEIGHBOUR beyond comm_range; plus
-        # RESCUER when j is within rescue_range and can rescue (first half only)
+        self.pos_bits = position_code(xs, ys, cfg.bits).to(device)  # [C, 2b]
+        self.patch_idx = patch_index(xs, ys, size, cfg.view_radius).to(device)  # [C, P]
+        self.frontier = cfg.frontier_sensors and cfg.sense_radius > 0
+        self.sat_stride = (size + 1) ** 2
+        if self.frontier:
+            corners, sign, inv_area = frontier_tables(xs, ys, size, cfg.sense_radius)
+            self.frontier_corners = corners.to(device)  # [C, 12]
+            self.frontier_sign = sign.to(device)  # [12, 4]
+            self.frontier_inv_area = inv_area.to(device)  # [C, 4]
+        # pair codes (pair_code_table): u[c] is the cell's key, rel = u_j - u_i + rel_const
         span = 2 * size - 1
         self.rel_span = span * span
         self.rel_const = (size - 1) * span + (size - 1)
         self.u = (xs * span + ys).to(torch.int32).to(device)  # [C]
-        rx = torch.arange(span).repeat_interleave(span) - (size - 1)
-        ry = torch.arange(span).repeat(span) - (size - 1)
-        d2 = rx * rx + ry * ry
-        sign9 = (rx.sign() + 1) * 3 + (ry.sign() + 1)  # 0..8, 4 = same cell
-        far = NEAR + sign9 - (sign9 > 4).long()  # the 8 non-zero directions -> NEAR..NEAR+7
-        near_cell = (rx.abs() <= 1) & (ry.abs() <= 1)
-        direction = torch.where(near_cell, (rx + 1) * 3 + (ry + 1), far)
-        direction = torch.where(d2 <= cfg.comm_d2, direction, NOT_NEIGHBOUR)
-        near = d2 <= cfg.rescue_d2
-        self.pair_code = torch.cat([direction + RESCUER * near, direction]).to(torch.uint8)
-        self.pair_code = self.pair_code.to(device)
-        self.frontier = cfg.sense_radius > 0  # else the frontier features are 0
+        self.pair_code = pair_code_table(size, cfg.comm_d2, cfg.rescue_d2,
+                                         cfg.near_offsets).to(device)
         self.xy_float = torch.stack([xs, ys], 1).to(torch.float32).to(device)  # [C, 2] (x, y)
         self.beacon_radius = cfg.beacon_radius
         self.beacon_d2 = cfg.beacon_radius ** 2
@@ -201,9 +219,8 @@ class ObservationBuilder:
         lay = t.layout
         self.p = lay["patch"][1] - lay["patch"][0]
         self.c0 = lay["healthy_neighbours"][0]
-        self.f0 = lay["frontier"][0]
+        self.f0 = lay["frontier"][0] if "frontier" in lay else None
         self.b0 = lay["beacons"][0] if "beacons" in lay else None
-        assert self.f0 == self.c0 + N_BUCKETS  # the dump column of the counts is frontier's first
         i64 = torch.int64
         self.rel = torch.empty(self.W, n, n, dtype=torch.int32, device=device)
         self.code8 = torch.empty(m * n, dtype=torch.uint8, device=device)
@@ -213,8 +230,9 @@ class ObservationBuilder:
 
     def pair_codes(self, u: torch.Tensor, rescuer: torch.Tensor | None) -> torch.Tensor:
         """Pair codes ``[W*N*N]`` uint8 (row i, column j) for UAVs with relative-position keys
-        ``u`` (int32 ``[W, N]``): neighbour bucket 0..16 or NOT_NEIGHBOUR, plus RESCUER where j is
-        a ``rescuer`` (``[W*N]`` bool, None: nobody) within rescue_range. Diagonal: NOT_NEIGHBOUR.
+        ``u`` (int32 ``[W, N]``): neighbour bucket or ``not_neighbour``, plus RESCUER where j is
+        a ``rescuer`` (``[W*N]`` bool, None: nobody) within rescue_range. Diagonal:
+        ``not_neighbour``.
         """
         t, W, N = self.t, self.W, self.N
         if rescuer is None:
@@ -223,49 +241,68 @@ class ObservationBuilder:
             uj = (~rescuer).view(W, N).to(torch.int32).mul_(t.rel_span).add_(t.rel_const).add_(u)
         torch.sub(uj.unsqueeze(1), u.unsqueeze(2), out=self.rel)
         code = torch.index_select(t.pair_code, 0, self.rel.view(-1), out=self.code8)
-        code.view(W, N, N).diagonal(dim1=1, dim2=2).fill_(NOT_NEIGHBOUR)
+        code.view(W, N, N).diagonal(dim1=1, dim2=2).fill_(t.not_neighbour)
         return code
 
     def buckets(self, code: torch.Tensor, status: torch.Tensor) -> torch.Tensor:
-        """Neighbour buckets ``[W*N*N]`` uint8 from pair codes: bucket + 17 when j is faulty
-        (0..33), NOT_NEIGHBOUR for non-neighbours (a fresh tensor)."""
-        W, N = self.W, self.N
+        """Neighbour buckets ``[W*N*N]`` uint8 from pair codes: bucket + ``per_status`` when j is
+        faulty (``0 .. n_buckets-1``), ``not_neighbour`` (= ``n_buckets``) for non-neighbours
+        (a fresh tensor)."""
+        t, W, N = self.t, self.W, self.N
         b = code & (RESCUER - 1)
-        faulty = (~status).view(W, 1, N).to(torch.uint8).mul_(PER_STATUS)
+        faulty = (~status).view(W, 1, N).to(torch.uint8).mul_(t.per_status)
         b.view(W, N, N).add_(faulty)
-        return b.clamp_max_(NOT_NEIGHBOUR)  # 34 + 17 -> 34
+        return b.clamp_max_(t.not_neighbour)  # e.g. 34 + 17 -> 34
+
+    def _fresh(self, m: int, device) -> tuple[torch.Tensor, torch.Tensor]:
+        """A fresh observation ``[m, D]`` (contiguous) and the view of its neighbour counts
+        ``[m, n_buckets + 1]``. The extra last column of the counts, where non-neighbours are
+        counted, is the next feature's first column, or the next row's energy (the last row's
+        is one spare element at the end of the storage): the counts must be written first."""
+        t = self.t
+        d = t.obs_dim
+        flat = torch.empty(m * d + 1, dtype=torch.float32, device=device)
+        counts = flat.as_strided((m, t.n_buckets + 1), (d, 1), self.c0)
+        return flat[: m * d].view(m, d), counts
 
     def build(self, cell, energy, status, bucket, cell_map, sat):
         """The observation ``[W*N, D]`` float32 (a fresh tensor).
 
         ``cell`` / ``energy`` / ``status``: flat ``[W*N]``; ``bucket``: ``[W*N*N]`` uint8
-        neighbour buckets (0..33, NOT_NEIGHBOUR otherwise); ``cell_map``: ``[W, L*L+1]`` int8;
-        ``sat``: ``[W, L+1, L+1]`` summed-area tables (unused when sense_radius is 0).
+        neighbour buckets (``0 .. n_buckets``, see :meth:`buckets`); ``cell_map``:
+        ``[W, L*L+1]`` int8; ``sat``: ``[W, L+1, L+1]`` summed-area tables (read only when
+        ``tables.frontier``).
         """
         t, W, N, m, p = self.t, self.W, self.N, cell.shape[0], self.p
-        obs = torch.empty(m, t.obs_dim, dtype=torch.float32, device=cell.device)
+        obs, counts = self._fresh(m, cell.device)
+        # neighbour counts first: their dump column is overwritten by what follows
+        counts.zero_()
+        self.code.copy_(bucket.view(m, N))
+        counts.scatter_add_(1, self.code, self.ones)
         torch.mul(energy, t.energy_scale, out=obs[:, 0])
         obs[:, 1].copy_(status)
         b = self.c0 - p
         torch.index_select(t.pos_bits, 0, cell, out=obs[:, 2:b])
         pidx = t.patch_idx.index_select(0, cell).view(W, N * p)
         obs[:, b: self.c0].copy_(torch.gather(cell_map, 1, pidx).view(m, p))
-        # neighbour counts: non-neighbours land in the first frontier column, written after
-        counts = obs[:, self.c0: self.f0 + 1]
-        counts.zero_()
-        self.code.copy_(bucket.view(m, N))
-        counts.scatter_add_(1, self.code, self.ones)
-        if t.frontier:
-            corners = t.frontier_corners.index_select(0, cell).view(W, N * 12)
-            vals = torch.gather(sat.view(W, self.sat_w), 1, corners).view(m, 12)
-            front = torch.mm(vals, t.frontier_sign)
-            front.mul_(t.frontier_inv_area.index_select(0, cell))
-            obs[:, self.f0: self.f0 + 4].copy_(front)
-        else:
-            obs[:, self.f0: self.f0 + 4].zero_()
+        if self.f0 is not None:
+            self._frontier(obs[:, self.f0: self.f0 + 4], cell, sat)
         if self.b0 is not None:
             obs[:, self.b0:].copy_(self.beacons(cell, status))
         return obs
+
+    def _frontier(self, out: torch.Tensor, cell: torch.Tensor, sat: torch.Tensor) -> None:
+        """Write the 4 frontier fractions of the UAVs on ``cell`` into ``out`` ``[W*N, 4]``
+        (zeros when ``sense_radius`` is 0)."""
+        t, W, N = self.t, self.W, self.N
+        if not t.frontier:
+            out.zero_()
+            return
+        corners = t.frontier_corners.index_select(0, cell).view(W, N * 12)
+        vals = torch.gather(sat.view(W, self.sat_w), 1, corners).view(W * N, 12)
+        front = torch.mm(vals, t.frontier_sign)
+        front.mul_(t.frontier_inv_area.index_select(0, cell))
+        out.copy_(front)
 
     def beacons(self, cell: torch.Tensor, status: torch.Tensor) -> torch.Tensor:
         """``[W*N, 6]``: offset / Rb and a found flag to the nearest healthy, then the nearest

@@ -1,7 +1,8 @@
 """The vectorised multi-UAV ground-exploration environment (TorchRL ``EnvBase``).
 
-The rules, the step order and the emitted keys follow ``../shared/SCENARIO.md`` exactly; see
-``docs/environment.md`` for a summary, the key table and the observation layout.
+The rules, the step order, the emitted keys and the observation layout are the contract of
+``docs/environment.md`` (checked by ``tests/test_env_rules.py``, ``tests/test_env_properties.py``
+and ``tests/test_env_torchrl.py``).
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ from torchrl.envs import EnvBase
 
 from .config import EnvConfig, observation_dim, validate_config
 from .observation import (
-    N_BUCKETS,
     RESCUER,
     ObservationBuilder,
     ObservationTables,
@@ -34,7 +34,8 @@ N_ACTIONS = 5
 class _State:
     """The state of all worlds (flattened batch ``W``): cells ``[W, N]`` (``x * L + y``), energies
     ``[W, N]``, the explored maps ``[W, L*L+1]`` int8 (last: off-map marker -1), the summed-area
-    tables of the unexplored cells ``[W, L+1, L+1]``, counters and flags ``[W, 1]``."""
+    tables of the unexplored cells ``[W, L+1, L+1]`` (``None`` without the frontier features),
+    counters and flags ``[W, 1]``."""
 
     __slots__ = ("cell", "energy", "map", "work", "sat", "coverage", "repaired", "faults", "t",
                  "terminated", "truncated")
@@ -46,9 +47,14 @@ class UAVExplorationEnv(EnvBase):
     Args:
         size, uavs, max_steps, comm_range, explore_radius, energy_init, energy_cost,
         rescue_range, rescue_energy, new_cell_reward, barrier_penalty, global_scale: the
-            scenario fields of ``SCENARIO.md`` with its defaults.
+            the rule parameters of ``docs/environment.md``, with its defaults.
         view_radius: radius of the explored-map patch in the observation (``(2v+1)^2`` values).
         sense_radius: reach of the four frontier rectangles in the observation.
+        frontier_sensors: whether the observation has the four frontier features (False: they
+            are left out, and no summed-area table is kept).
+        near_offsets: neighbour counts per status at the 9 exact offsets within one cell plus 8
+            far directions (17, True), or by direction only, same cell included (9, False: the
+            paper's description).
         beacon_radius: reach (Euclidean) of the two beacons in the observation, the offsets to
             the nearest healthy and the nearest faulty other UAV (0: no beacons).
         position_bits: bits of the binary x and y codes (``None``: ``ceil(log2 size)``). A larger
@@ -71,9 +77,11 @@ class UAVExplorationEnv(EnvBase):
     rescue_energy) (1); status 0/1 (1); x in binary, MSB first (ceil(log2 L), 5); y likewise (5);
     explored patch of radius ``view_radius`` (1 explored, 0 unexplored, -1 off-map; 9); healthy
     other UAVs within comm_range, / N: at their exact offset when at most one cell away in x and
-    y (9), else by direction (sign dx, sign dy) (8); the same for faulty ones (17); fraction
-    of unexplored cells in the north/south/west/east rectangles of reach ``sense_radius`` (4).
-    See :mod:`ergn_rl.envs.observation`.
+    y (9), else by direction (sign dx, sign dy) (8) (``near_offsets=False``: 9 by direction,
+    same cell included); the same for faulty ones (17, or 9); fraction of unexplored cells in the
+    north/south/west/east rectangles of reach ``sense_radius`` (4, absent with
+    ``frontier_sensors=False``); the beacons (6, with ``beacon_radius > 0``). See
+    :mod:`ergn_rl.envs.observation` and :attr:`observation_layout`.
 
     Reset: ``reset(td, set_state=True)`` starts from ``("agents", "position")`` and/or
     ``("agents", "energy")`` in ``td`` (declared in ``state_spec``); TorchRL's ``"_reset"`` mask
@@ -103,6 +111,8 @@ class UAVExplorationEnv(EnvBase):
         sense_radius: int = 5,
         position_bits: int | None = None,
         beacon_radius: int = 0,
+        frontier_sensors: bool = True,
+        near_offsets: bool = True,
         batch_size=(),
         device="cpu",
         seed: int | None = None,
@@ -115,6 +125,7 @@ class UAVExplorationEnv(EnvBase):
             new_cell_reward=new_cell_reward, barrier_penalty=barrier_penalty,
             global_scale=global_scale, view_radius=view_radius, sense_radius=sense_radius,
             position_bits=position_bits, batch_size=batch_size, beacon_radius=beacon_radius,
+            frontier_sensors=frontier_sensors, near_offsets=near_offsets,
         )
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -135,11 +146,10 @@ class UAVExplorationEnv(EnvBase):
 
     # ------------------------------------------------------------------ public helpers
     @staticmethod
-    def observation_dim(size: int = 30, view_radius: int = 1, position_bits: int | None = None,
-                        beacon_radius: int = 0, **_) -> int:
-        """``obs_dim`` for a configuration, without building an environment."""
-        return observation_dim(size=size, view_radius=view_radius, position_bits=position_bits,
-                               beacon_radius=beacon_radius)
+    def observation_dim(*args, **fields) -> int:
+        """``obs_dim`` for a configuration, without building an environment (the scenario
+        fields; those the observation does not depend on are ignored)."""
+        return observation_dim(*args, **fields)
 
     @property
     def observation_layout(self) -> list[tuple[str, int, int]]:
@@ -188,7 +198,8 @@ class UAVExplorationEnv(EnvBase):
         work_dtype = torch.int8 if self._small_ids else torch.int32
         self._entry_ids = (torch.arange(N * K, device=dev) + 2).to(work_dtype).expand(W, N * K)
         self._builder = ObservationBuilder(t, W, dev)
-        self._sat_ac = torch.empty(W * N * K, 2 * (L + 1), device=dev)
+        if t.frontier:
+            self._sat_ac = torch.empty(W * N * K, 2 * (L + 1), device=dev)
 
     def _make_specs(self) -> None:
         cfg, dev = self.config, self.device
@@ -249,7 +260,8 @@ class UAVExplorationEnv(EnvBase):
         self._s.work = self._s.map if self._small_ids else self._s.map.to(torch.int32)
         self._s.cell = torch.zeros(W, N, dtype=torch.int64, device=dev)
         self._s.energy = torch.zeros(W, N, dtype=torch.int64, device=dev)
-        self._s.sat = torch.zeros(W, L + 1, L + 1, dtype=torch.float32, device=dev)
+        self._s.sat = (torch.zeros(W, L + 1, L + 1, dtype=torch.float32, device=dev)
+                       if self._tables.frontier else None)
         zero = torch.zeros(W, 1, dtype=torch.int64, device=dev)
         self._s.coverage, self._s.repaired, self._s.faults, self._s.t = zero, zero, zero, zero
         false = torch.zeros(W, 1, dtype=torch.bool, device=dev)
@@ -353,8 +365,9 @@ class UAVExplorationEnv(EnvBase):
         cov = mp[:, :C].sum(1, keepdim=True, dtype=torch.int64)
         m1 = mask.view(W, 1)
         self._s.coverage = torch.where(m1, cov, self._s.coverage)
-        sat = sat_from_explored(self.explored.index_select(0, sel))
-        self._s.sat = self._s.sat.index_copy(0, sel, sat)
+        if self._s.sat is not None:
+            sat = sat_from_explored(self.explored.index_select(0, sel))
+            self._s.sat = self._s.sat.index_copy(0, sel, sat)
         zero = torch.zeros((), dtype=torch.int64, device=dev)
         self._s.repaired = torch.where(m1, zero, self._s.repaired)
         self._s.faults = torch.where(m1, zero, self._s.faults)
@@ -449,8 +462,8 @@ class UAVExplorationEnv(EnvBase):
         if K > 1:
             share = share.view(W * N, K).sum(1)
         coverage = self._s.coverage + first.sum(1, keepdim=True)
-        # the summed-area table of the unexplored map loses the new cells (sense_radius 0: no
-        # frontier features, no table)
+        # the summed-area table of the unexplored map loses the new cells (no table without the
+        # frontier features or with sense_radius 0)
         if self._tables.frontier:
             self._update_sat(idx, first)
         # 4. rescue: rescuers are the UAVs healthy after spending (pair code bit RESCUER)
@@ -518,7 +531,7 @@ class UAVExplorationEnv(EnvBase):
         obs = self._builder.build(cell, energy, status, bucket, self._s.map, self._s.sat)
         return {
             "obs": obs,
-            "adj": bucket < N_BUCKETS,
+            "adj": bucket < self._tables.n_buckets,
             "status": status,
             "energy": energy,
             "position": self._pos_tbl.index_select(0, cell),
