@@ -10,64 +10,64 @@ Prints a table (mean, std, 95% CI) and writes ``summary.json``, ``episodes.csv``
 
 from __future__ import annotations
 
-import logging
-
 import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-log = logging.getLogger("ergn_rl")
+from ergn_rl.config.cli import run_entry_point, user_errors_in_one_line
+from ergn_rl.config.compose import conf_dir
+from ergn_rl.config.schema import EVAL_FIELDS, check_fields, check_scenario, resolve_device
+from ergn_rl.envs import make_env, scenario_fields
+from ergn_rl.evaluation import EvalResult, rollout
+from ergn_rl.evaluation.outputs import format_table, save_eval_outputs
+from ergn_rl.policies import load_policy, make_scripted_policy
+from ergn_rl.policies.scripted import SCRIPTED
 
 
-def load_policy(cfg: DictConfig, overrides: list[str], device):
-    """``(policy, scenario, primers, label)`` for a checkpoint or a scripted ``algo``."""
-    from ergn_rl.training import builders as B
-    from ergn_rl.training.checkpoint import config_of, load_checkpoint
-    from ergn_rl.training.config import apply_cli_overrides, validate_env_fields
-
+def policy_and_env(cfg: DictConfig, overrides: list[str], device) -> tuple:
+    """``(policy, env, label)`` for ``checkpoint=`` (with this command's ``env.*`` overrides)
+    or a scripted ``algo=``."""
     if cfg.checkpoint:
-        ckpt = load_checkpoint(cfg.checkpoint, map_location=device)
-        train_cfg = config_of(ckpt)
-        env_overrides = [o for o in overrides if o.lstrip("+~").startswith("env.")]
-        env_cfg = apply_cli_overrides(train_cfg, cfg, env_overrides).env
-        scenario = B.env_kwargs(env_cfg)
-        policy, primers = B.make_policy_from_checkpoint(ckpt, scenario, device)
-        return policy, scenario, primers, train_cfg.algo.name
-    if cfg.get("algo") is None or not cfg.algo.get("scripted", False):
-        raise ValueError("invalid config: give checkpoint=PATH, or algo=random | algo=frontier "
-                         "for a scripted baseline")
-    validate_env_fields(cfg.env)
-    scenario = B.env_kwargs(cfg.env)
-    from ergn_rl.policies.scripted import make_scripted_policy
-
-    probe = B.make_env(scenario, 1, device)
-    return make_scripted_policy(cfg.algo.name, probe.base_env), scenario, (), cfg.algo.name
+        fields = {o.split("=", 1)[0].lstrip("+~")[4:] for o in overrides
+                  if o.lstrip("+~").startswith("env.")}
+        env_overrides = {k: v for k, v in scenario_fields(cfg.env).items() if k in fields}
+        policy, env = load_policy(cfg.checkpoint, [cfg.episodes], int(cfg.seed), device,
+                                  **env_overrides)
+        return policy, env, None
+    if cfg.get("algo") is None or cfg.algo.name not in SCRIPTED:
+        raise ValueError("invalid config: give checkpoint=PATH, or algo="
+                         + " | algo=".join(SCRIPTED) + " for a scripted baseline")
+    check_scenario(cfg.env)
+    env = make_env(scenario_fields(cfg.env), int(cfg.episodes), device, int(cfg.seed))
+    return make_scripted_policy(cfg.algo.name, env.base_env), env, cfg.algo.name
 
 
-@hydra.main(config_path="../conf", config_name="evaluate", version_base="1.3")
+@hydra.main(config_path=str(conf_dir()), config_name="evaluate", version_base="1.3")
+@user_errors_in_one_line
 def main(cfg: DictConfig) -> float:
-    from ergn_rl.evaluation import evaluate_policy
-    from ergn_rl.evaluation.outputs import format_table, save_eval_outputs
-    from ergn_rl.training.config import resolve_device
-
-    for field in ("episodes", "gif_every"):
-        if not (isinstance(cfg[field], int) and cfg[field] >= 1):
-            raise ValueError(f"invalid config: {field}={cfg[field]!r}; allowed: an integer >= 1")
+    check_fields(cfg, EVAL_FIELDS)
     device = resolve_device(cfg.device)
     hc = HydraConfig.get()
-    policy, scenario, primers, label = load_policy(cfg, list(hc.overrides.task), device)
+    policy, env, label = policy_and_env(cfg, list(hc.overrides.task), device)
     torch.manual_seed(int(cfg.seed))
-    result = evaluate_policy(policy, scenario, episodes=int(cfg.episodes), seed=int(cfg.seed),
-                             device=device, primers=primers, gif_world=0 if cfg.gif else None,
-                             gif_every=int(cfg.gif_every))
+    traj, frames = rollout(policy, env, gif_world=0 if cfg.gif else None,
+                           gif_every=int(cfg.gif_every))
+    result = EvalResult.from_trajectory(traj, env.base_env.size ** 2, frames)
     out_dir = cfg.out_dir or hc.runtime.output_dir
-    label = cfg.label or label
+    label = cfg.label or label or _trained_variant(cfg.checkpoint)
     summary = save_eval_outputs(result, out_dir, label=label)
+    base = env.base_env
     print(format_table(summary, title=f"{label}: {cfg.episodes} greedy episodes, "
-                       f"L={scenario['size']} N={scenario['uavs']} -> {out_dir}"))
+                       f"L={base.size} N={base.n_agents} -> {out_dir}"))
     return float(summary["coverage_final_mean"])
 
 
+def _trained_variant(path: str) -> str:
+    from ergn_rl.policies.checkpoint import config_of, load_checkpoint
+
+    return str(config_of(load_checkpoint(path)).algo.name)
+
+
 if __name__ == "__main__":
-    main()
+    run_entry_point(main)

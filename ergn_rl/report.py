@@ -46,7 +46,7 @@ def find_runs(root: Path) -> tuple[dict, dict]:
                                          run / "eval" / "summary.json") if p.exists()), None)
         train_summary = run / "summary.json"
         final_path = run / "evaluation_final" / "summary.json"
-        training[cfg["algo"]["name"]].append({
+        training[_variant_label(cfg)].append({
             "final_eval": json.loads(final_path.read_text()) if final_path.exists() else None,
             "dir": run, "seed": cfg["seed"], "metrics": read_csv(metrics),
             "eval": json.loads(summary_path.read_text()) if summary_path else None,
@@ -75,6 +75,13 @@ def _cell(evals: list[dict], key: str, scale: float = 1.0) -> str:
         return f"{values[0]:.1f}" + (f" ± {ci:.1f}" if ci == ci else "")
     s = mean_ci(values)
     return f"{s['mean']:.1f} ± {s['ci95']:.1f}"
+
+
+def _variant_label(cfg: dict) -> str:
+    """``dgn`` for ``recipe=default`` (and runs older than recipes), ``dgn [paper]`` else."""
+    recipe = cfg.get("recipe_name")
+    name = cfg["algo"]["name"]
+    return name if recipe in (None, "default", "unnamed") else f"{name} [{recipe}]"
 
 
 def build_table(training: dict, eval_only: dict) -> tuple[str, list[dict]]:

@@ -20,9 +20,11 @@ from pathlib import Path
 
 import torch
 
+from ergn_rl.config.cli import USER_ERRORS, fail
+from ergn_rl.envs import scenario_fields
 from ergn_rl.evaluation import evaluate_policy
-from ergn_rl.training import builders as B
-from ergn_rl.training.checkpoint import config_of, load_checkpoint, save_checkpoint
+from ergn_rl.policies import load_checkpoint, policy_from_checkpoint, save_checkpoint
+from ergn_rl.policies.checkpoint import config_of
 
 VALIDATION_SEED = 777
 
@@ -52,8 +54,8 @@ def select_checkpoint(run_dir: str | Path, episodes: int = 20, seed: int = VALID
         ckpt = load_checkpoint(path, map_location=device)
         if rows and ckpt["counters"]["frames"] == rows[-1]["frames"]:
             continue  # final.pt repeats the last periodic checkpoint
-        scenario = B.env_kwargs(config_of(ckpt).env)
-        policy, primers = B.make_policy_from_checkpoint(ckpt, scenario, device)
+        scenario = scenario_fields(config_of(ckpt).env)
+        policy, primers = policy_from_checkpoint(ckpt, scenario, device)
         torch.manual_seed(seed)
         summary = evaluate_policy(policy, scenario, episodes=episodes, seed=seed, device=device,
                                   primers=primers).summary()
@@ -83,7 +85,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=VALIDATION_SEED, help="validation seed")
     parser.add_argument("--device", default="cpu")
     args = parser.parse_args(argv)
-    out = select_checkpoint(args.run_dir, args.episodes, args.seed, args.device)
+    try:
+        out = select_checkpoint(args.run_dir, args.episodes, args.seed, args.device)
+    except USER_ERRORS as err:
+        fail(str(err))
     for row in out["rows"]:
         print(f"{row['checkpoint']:>24s}  {row['frames']:>9d} frames  "
               f"{row['coverage_final']:7.1f} cells  {row['repaired']:5.1f} repaired")

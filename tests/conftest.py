@@ -12,16 +12,16 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 # a scenario and budget small enough for a CLI run in a few seconds
-TINY = ["env=small", "train.total_frames=1600", "train.frames_per_batch=400",
-        "train.init_random_frames=400", "train.buffer_size=4000", "train.batch_size=32",
-        "train.updates_per_batch=4", "train.eps_frames=800", "train.checkpoint_every=800",
+TINY = ["env=small", "loop.total_frames=1600", "loop.frames_per_batch=400",
+        "loop.init_random_frames=400", "replay.buffer_size=4000", "replay.batch_size=32",
+        "loop.updates_per_batch=4", "explore.eps_frames=800", "loop.checkpoint_every=800",
         "eval.episodes=4", "algo.hidden=32", "algo.q_hidden=[32]", "algo.lstm_hidden=16",
-        "threads=1", "train.progress=lines"]
+        "threads=1", "loop.progress=lines"]
 
 
 def compose(overrides: list[str], config_name: str = "config"):
     """The config Hydra would build for ``python -m ergn_rl.train <overrides>``."""
-    from ergn_rl.training.config import compose_config
+    from ergn_rl.config import compose_config
 
     return compose_config(overrides, config_name)
 

@@ -1,7 +1,10 @@
-"""Greedy evaluation of a policy over many episodes, statistics with confidence intervals, and
-the plots of the paper's figures."""
+"""Greedy evaluation: one rollout returning the stacked trajectory, metrics as functions of it,
+statistics with confidence intervals, and the plots of the paper's figures. Imports nothing
+from ``ergn_rl.training``."""
 
-from ergn_rl.evaluation.rollout import EvalResult, evaluate_policy
+from ergn_rl.evaluation.faults import fault_stats
+from ergn_rl.evaluation.metrics import EvalResult, evaluate_policy
+from ergn_rl.evaluation.rollout import rollout
 from ergn_rl.evaluation.stats import mean_ci, t_critical
 
-__all__ = ["EvalResult", "evaluate_policy", "mean_ci", "t_critical"]
+__all__ = ["EvalResult", "evaluate_policy", "fault_stats", "mean_ci", "rollout", "t_critical"]

@@ -7,7 +7,7 @@ import csv
 import json
 from pathlib import Path
 
-from ergn_rl.evaluation.rollout import EvalResult
+from ergn_rl.evaluation.metrics import EvalResult
 from ergn_rl.evaluation.stats import mean_ci
 
 TABLE_ROWS = (("coverage_final", "explored cells at the last step"),

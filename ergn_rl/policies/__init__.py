@@ -1,6 +1,15 @@
-"""Policies: the four learned variants (``dqn``, ``dgn``, ``ergn``, ``ergn_lstm``) and the
-scripted baselines (``random``, ``frontier``)."""
+"""Policies: the four learned variants (``dqn``, ``dgn``, ``ergn``, ``ergn_lstm``), the scripted
+baselines, and checkpoints (save, load, upgrade) with the one policy loader.
 
+This package imports neither ``ergn_rl.training`` nor ``ergn_rl.evaluation``.
+"""
+
+from ergn_rl.policies.checkpoint import (
+    CheckpointError,
+    load_checkpoint,
+    save_checkpoint,
+    upgrade,
+)
 from ergn_rl.policies.factory import (
     DQN_LOSS_KEYS,
     NUM_ACTIONS,
@@ -9,16 +18,24 @@ from ergn_rl.policies.factory import (
     make_value_network,
     value_net_primers,
 )
+from ergn_rl.policies.loader import load_policy, make_value_net_from_cfg, policy_from_checkpoint
 from ergn_rl.policies.scripted import FrontierExplorer, RandomPolicy, make_scripted_policy
 
 __all__ = [
+    "CheckpointError",
     "DQN_LOSS_KEYS",
     "NUM_ACTIONS",
     "VARIANTS",
     "FrontierExplorer",
     "RandomPolicy",
+    "load_checkpoint",
+    "load_policy",
     "make_qvalue_actor",
     "make_scripted_policy",
+    "make_value_net_from_cfg",
     "make_value_network",
+    "policy_from_checkpoint",
+    "save_checkpoint",
+    "upgrade",
     "value_net_primers",
 ]

@@ -31,6 +31,19 @@ from torchrl.data import Categorical, Composite, OneHot, TensorSpec
 from torchrl.envs import TensorDictPrimer
 from torchrl.modules import QValueActor
 
+from ergn_rl.envs import keys
+from ergn_rl.envs.keys import (
+    ACTION,
+    ACTION_VALUE,
+    ADJACENCY,
+    CHOSEN_ACTION_VALUE,
+    IS_INIT,
+    NUM_ACTIONS,
+    OBSERVATION,
+    RECURRENT_STATE_C,
+    RECURRENT_STATE_H,
+    STATUS,
+)
 from ergn_rl.modules import (
     AgentLSTM,
     AgentMLP,
@@ -52,21 +65,10 @@ __all__ = [
 VARIANTS = ("dqn", "dgn", "ergn", "ergn_lstm")
 LSTM_POSITIONS = ("after_gat", "before_gat")
 LSTM_CELLS = ("tanh", "raw")
-NUM_ACTIONS = 5
-
-GROUP = "agents"
-OBSERVATION = (GROUP, "observation")
-ADJACENCY = (GROUP, "adjacency")
-STATUS = (GROUP, "status")
+GROUP = keys.GROUP
 MASK = (GROUP, "mask")
 EMBEDDING = (GROUP, "embedding")
 MEMORY = (GROUP, "memory")
-ACTION = (GROUP, "action")
-ACTION_VALUE = (GROUP, "action_value")
-CHOSEN_ACTION_VALUE = (GROUP, "chosen_action_value")
-RECURRENT_STATE_H = (GROUP, "recurrent_state_h")
-RECURRENT_STATE_C = (GROUP, "recurrent_state_c")
-IS_INIT = "is_init"
 
 #: ``DQNLoss(actor, action_space="categorical").set_keys(**DQN_LOSS_KEYS)``: the loss reads the
 #: per-agent action, values, reward and the done/terminated flags expanded to ``[*B, N, 1]``.
@@ -74,9 +76,9 @@ DQN_LOSS_KEYS = {
     "action": ACTION,
     "action_value": ACTION_VALUE,
     "value": CHOSEN_ACTION_VALUE,
-    "reward": (GROUP, "reward"),
-    "done": (GROUP, "done"),
-    "terminated": (GROUP, "terminated"),
+    "reward": keys.REWARD,
+    "done": keys.AGENT_DONE,
+    "terminated": keys.AGENT_TERMINATED,
 }
 
 

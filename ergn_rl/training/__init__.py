@@ -2,10 +2,14 @@
 
 | file            | what it holds                                                           |
 |-----------------|-------------------------------------------------------------------------|
-| config.py       | validation of the resolved Hydra config (clear errors before any work)  |
-| builders.py     | env, policy, exploration, replay buffer, loss, target updater, collector |
-| agent_done.py   | postproc: root done flags -> per-agent flags, reward scaling             |
-| checkpoint.py   | atomic, weights_only-safe checkpoints                                    |
-| progress.py     | metrics.csv, TorchRL loggers, progress bar / log lines                   |
-| loop.py         | the training loop (CleanRL-style, one readable function)                 |
+| loop.py         | ``train()``: the loop, top to bottom, and the graceful stop             |
+| experiment.py   | the run's pieces and its named steps (build, collect, update, log, ...) |
+| builders.py     | exploration, loss + target updater, postproc, collector from the config |
+| replay.py       | stored keys, buffer size (steps or GB), sequences and burn-in           |
+| reward.py       | the TD target's reward shaping (one table of terms)                     |
+| agent_done.py   | per-agent done flags for ``DQNLoss``                                    |
+| n_step.py       | n-step returns                                                          |
+| exploration.py  | epsilon-greedy with a scripted guide                                    |
+| checkpoints.py  | what a training checkpoint holds, and resuming from one                 |
+| progress.py     | metrics.csv, TorchRL loggers, progress bar / log lines                  |
 """

@@ -1,0 +1,10 @@
+# @package _global_
+# Ablation: recipe=default with uniform exploratory actions instead of the frontier guide.
+defaults:
+  - default
+  - _self_
+
+recipe_name: no_guide      # recorded in config.yaml and sweep folder names
+
+explore:
+  guide: random            # uniform epsilon-greedy (eq. 21)

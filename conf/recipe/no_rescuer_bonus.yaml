@@ -1,0 +1,10 @@
+# @package _global_
+# Ablation: recipe=default with no bonus to the rescuer per repaired UAV (the stranded bonus stays).
+defaults:
+  - default
+  - _self_
+
+recipe_name: no_rescuer_bonus  # recorded in config.yaml and sweep folder names
+
+reward:
+  rescuer_bonus: 0.0       # no credit per repaired UAV

@@ -1,0 +1,10 @@
+# @package _global_
+# Ablation: recipe=default with one-step TD targets instead of three-step returns.
+defaults:
+  - default
+  - _self_
+
+recipe_name: one_step      # recorded in config.yaml and sweep folder names
+
+td:
+  n_step: 1                # one-step DQN target
