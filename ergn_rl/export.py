@@ -1,0 +1,81 @@
+"""Export a trained checkpoint to ONNX: one file that runs a swarm of any size N.
+
+    python -m ergn_rl.export checkpoint=docs/results/runs/3_ergn_lstm_s0/policy.pt out=policy.onnx
+    python -m ergn_rl.export checkpoint=PATH out=FILE.onnx verify_uavs=20   # check at N = 20
+    python -m ergn_rl.export checkpoint=PATH out=FILE.onnx verify=false max_agents=4096
+
+A Hydra entry point (``conf/export.yaml``; key=value overrides as for ``ergn_rl.train`` and
+``ergn_rl.evaluate``). It writes the file, prints the export time, the file size, the graph's
+inputs and outputs, and (``verify=true``) how often onnxruntime picks the torch policy's action
+over a greedy episode of the trained scenario; any disagreement is an error. The graph interface
+is in :mod:`ergn_rl.policies.onnx_export` and ``docs/deployment.md``.
+"""
+
+from __future__ import annotations
+
+import hydra
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+__all__ = ["export_checkpoint", "load_checkpoint_policy", "value_net_of"]
+
+
+def load_checkpoint_policy(path: str, **scenario_overrides) -> tuple:
+    """``(greedy policy, scenario, primers)`` of a checkpoint, on its trained scenario with
+    ``scenario_overrides`` (e.g. ``uavs=20``). The only place that loads a checkpoint."""
+    from ergn_rl.envs import scenario_fields
+    from ergn_rl.training.builders import make_policy_from_checkpoint
+
+    ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    scenario = {**scenario_fields(OmegaConf.create(ckpt["config"]).env), **scenario_overrides}
+    policy, primers = make_policy_from_checkpoint(ckpt, scenario)
+    return policy, scenario, primers
+
+
+def value_net_of(policy) -> torch.nn.Module:
+    """The value network of a greedy ``QValueActor`` (its first module)."""
+    return policy.module[0]
+
+
+def export_checkpoint(cfg: DictConfig) -> dict:
+    """Export (and verify) ``cfg.checkpoint`` to ``cfg.out``; returns the export's record with
+    ``"verify"`` (see :func:`~ergn_rl.policies.onnx_export.verify_onnx`) when asked."""
+    from ergn_rl.policies.onnx_export import export_onnx, verify_onnx
+
+    policy, scenario, primers = load_checkpoint_policy(cfg.checkpoint)
+    info = export_onnx(value_net_of(policy), cfg.out,
+                       n_agents_example=int(cfg.n_agents_example or scenario["uavs"]),
+                       max_agents=int(cfg.max_agents), opset_version=cfg.opset)
+    if cfg.verify:
+        if cfg.verify_uavs:
+            policy, scenario, primers = load_checkpoint_policy(cfg.checkpoint,
+                                                               uavs=int(cfg.verify_uavs))
+        info["verify"] = verify_onnx(cfg.out, policy, scenario, primers=primers,
+                                     seed=int(cfg.seed))
+    return info
+
+
+def _report(info: dict) -> str:
+    lines = [f"wrote {info['path']}: {info['bytes'] / 1024:.1f} KiB, exported in "
+             f"{info['seconds']:.1f} s (opset {info['opset']})",
+             f"inputs {', '.join(info['inputs'])}; outputs {', '.join(info['outputs'])}"]
+    check = info.get("verify")
+    if check:
+        lines.append(f"onnxruntime vs torch over {check['steps']} steps at N = {check['uavs']}: "
+                     f"{check['agreement']:.2%} of the actions agree, max |dQ| "
+                     f"{check['max_abs_q_diff']:.2e}")
+    return "\n".join(lines)
+
+
+@hydra.main(config_path="../conf", config_name="export", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    info = export_checkpoint(cfg)
+    print(_report(info))
+    check = info.get("verify")
+    if check and check["agreement"] < 1.0:
+        raise SystemExit(f"onnxruntime disagrees with the torch policy on "
+                         f"{1 - check['agreement']:.2%} of the actions")
+
+
+if __name__ == "__main__":
+    main()
