@@ -1,6 +1,6 @@
 """Throughput of the UAV exploration environment: agent-steps per second with random actions.
 
-Three ways of stepping B worlds of N UAVs (defaults of SCENARIO.md, N = 10):
+Three ways of stepping B worlds of N UAVs (the class defaults of docs/environment.md, N = 10):
 
 - ``torchrl step``: ``env.step_and_maybe_reset`` with actions drawn beforehand (what a collector
   does each step, finished worlds restarted by the ``"_reset"`` mechanism);

@@ -1,8 +1,13 @@
-"""The environment as a TorchRL citizen: specs, wrappers, seeding, validation, rendering."""
+"""The environment as a TorchRL citizen: specs, wrappers, seeding, validation, rendering; and the
+tables of docs/environment.md (the rules contract) against the code."""
 
 from __future__ import annotations
 
+import ast
 import functools
+import inspect
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -275,3 +280,64 @@ def test_render_and_gif(tmp_path):
     assert len(back) == len(frames)
     with pytest.raises(ValueError):
         env.render(world=2)
+
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "environment.md"
+PAPER_YAML = Path(__file__).resolve().parents[1] / "conf" / "env" / "paper.yaml"
+
+
+def doc_table_rows(first_cell: str) -> list[list[str]]:
+    """The cells of every row of docs/environment.md whose first cell matches ``first_cell``."""
+    rows = []
+    for line in DOC.read_text().splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if line.startswith("|") and re.fullmatch(first_cell, cells[0]):
+            rows.append(cells)
+    return rows
+
+
+def test_doc_parameter_defaults_match_the_code_and_paper_yaml():
+    """Every constructor argument is in the parameter tables with the class default, and the
+    ``paper.yaml`` column (empty: the default) is what conf/env/paper.yaml sets."""
+    from omegaconf import OmegaConf
+
+    params = inspect.signature(UAVExplorationEnv.__init__).parameters
+    rows: dict = {}
+    for r in doc_table_rows(r"`[a-z_]+`"):  # the first table naming a field: its parameters
+        rows.setdefault(r[0].strip("`"), r)
+    assert set(params) - {"self"} <= set(rows)
+    paper = OmegaConf.to_container(OmegaConf.load(PAPER_YAML))
+    for name, p in params.items():
+        if name == "self":
+            continue
+        default = ast.literal_eval(rows[name][1].strip("`"))
+        assert default == p.default, name
+        if len(rows[name]) == 5:  # a rule or observation parameter: in paper.yaml
+            col = rows[name][4].strip("`")
+            want = ast.literal_eval(col) if col else default
+            got = paper[name]
+            assert (list(got) if isinstance(got, list) else got) == (
+                list(want) if isinstance(want, tuple) else want), name
+
+
+def test_doc_layout_table_matches_observation_layout():
+    from ergn_rl.envs import observation_dim, observation_layout
+
+    rows = doc_table_rows("true|false")
+    assert len(rows) == 8
+    for frontier, near, rb, healthy, faulty, front, beacons, dim5, dim6 in rows:
+        fields = dict(frontier_sensors=frontier == "true", near_offsets=near == "true",
+                      beacon_radius=int(rb))
+        lay = {name: f"`{a}:{b}`" for name, a, b in observation_layout(**fields)}
+        assert [lay.get(k, "-") for k in ("healthy_neighbours", "faulty_neighbours", "frontier",
+                                          "beacons")] == [healthy, faulty, front, beacons]
+        assert lay["patch"] == "`12:21`"
+        assert observation_dim(**fields) == int(dim5)
+        assert observation_dim(**fields, position_bits=6) == int(dim6)
+
+
+def test_doc_first_example_runs():
+    block = re.findall(r"```python\n(.*?)```", DOC.read_text(), flags=re.S)[0]
+    namespace: dict = {}
+    exec(compile(block, str(DOC), "exec"), namespace)  # noqa: S102
+    assert namespace["env"].obs_dim == 59 and namespace["frame"].ndim == 3
