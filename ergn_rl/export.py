@@ -17,19 +17,18 @@ import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from ergn_rl.config.cli import run_entry_point, user_errors_in_one_line
+from ergn_rl.config.compose import conf_dir
+
 __all__ = ["export_checkpoint", "load_checkpoint_policy", "value_net_of"]
 
 
-def load_checkpoint_policy(path: str, **scenario_overrides) -> tuple:
-    """``(greedy policy, scenario, primers)`` of a checkpoint, on its trained scenario with
+def load_checkpoint_policy(path: str, seed: int = 0, **scenario_overrides) -> tuple:
+    """``(greedy policy, one-world env)`` of a checkpoint, on its trained scenario with
     ``scenario_overrides`` (e.g. ``uavs=20``). The only place that loads a checkpoint."""
-    from ergn_rl.envs import scenario_fields
-    from ergn_rl.training.builders import make_policy_from_checkpoint
+    from ergn_rl.policies import load_policy
 
-    ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    scenario = {**scenario_fields(OmegaConf.create(ckpt["config"]).env), **scenario_overrides}
-    policy, primers = make_policy_from_checkpoint(ckpt, scenario)
-    return policy, scenario, primers
+    return load_policy(path, batch_size=[1], seed=seed, **scenario_overrides)
 
 
 def value_net_of(policy) -> torch.nn.Module:
@@ -42,16 +41,19 @@ def export_checkpoint(cfg: DictConfig) -> dict:
     ``"verify"`` (see :func:`~ergn_rl.policies.onnx_export.verify_onnx`) when asked."""
     from ergn_rl.policies.onnx_export import export_onnx, verify_onnx
 
-    policy, scenario, primers = load_checkpoint_policy(cfg.checkpoint)
+    for field in ("checkpoint", "out"):
+        if OmegaConf.is_missing(cfg, field) or not cfg[field]:
+            raise ValueError(f"invalid config: {field} is required (python -m ergn_rl.export "
+                             "checkpoint=PATH out=FILE.onnx)")
+    policy, env = load_checkpoint_policy(cfg.checkpoint, int(cfg.seed))
     info = export_onnx(value_net_of(policy), cfg.out,
-                       n_agents_example=int(cfg.n_agents_example or scenario["uavs"]),
+                       n_agents_example=int(cfg.n_agents_example or env.base_env.n_agents),
                        max_agents=int(cfg.max_agents), opset_version=cfg.opset)
     if cfg.verify:
         if cfg.verify_uavs:
-            policy, scenario, primers = load_checkpoint_policy(cfg.checkpoint,
-                                                               uavs=int(cfg.verify_uavs))
-        info["verify"] = verify_onnx(cfg.out, policy, scenario, primers=primers,
-                                     seed=int(cfg.seed))
+            policy, env = load_checkpoint_policy(cfg.checkpoint, int(cfg.seed),
+                                                 uavs=int(cfg.verify_uavs))
+        info["verify"] = verify_onnx(cfg.out, policy, env)
     return info
 
 
@@ -67,15 +69,16 @@ def _report(info: dict) -> str:
     return "\n".join(lines)
 
 
-@hydra.main(config_path="../conf", config_name="export", version_base="1.3")
+@hydra.main(config_path=str(conf_dir()), config_name="export", version_base="1.3")
+@user_errors_in_one_line
 def main(cfg: DictConfig) -> None:
     info = export_checkpoint(cfg)
     print(_report(info))
     check = info.get("verify")
     if check and check["agreement"] < 1.0:
-        raise SystemExit(f"onnxruntime disagrees with the torch policy on "
+        raise SystemExit(f"error: onnxruntime disagrees with the torch policy on "
                          f"{1 - check['agreement']:.2%} of the actions")
 
 
 if __name__ == "__main__":
-    main()
+    run_entry_point(main)

@@ -12,7 +12,7 @@ from tensordict import TensorDict
 ort = pytest.importorskip("onnxruntime")
 onnx = pytest.importorskip("onnx")
 
-from ergn_rl.envs import UAVExplorationEnv  # noqa: E402
+from ergn_rl.envs import UAVExplorationEnv, make_env  # noqa: E402
 from ergn_rl.export import load_checkpoint_policy, value_net_of  # noqa: E402
 from ergn_rl.modules import rescue_mask  # noqa: E402
 from ergn_rl.policies import (  # noqa: E402
@@ -158,7 +158,8 @@ def test_onnxruntime_picks_the_torch_action(exported, uavs):
     scenario = {**SMALL, "uavs": uavs}
     spec = UAVExplorationEnv(**scenario, batch_size=[1]).full_action_spec_unbatched
     policy = make_qvalue_actor(net, spec).eval()
-    episode = record_episode(policy, scenario, seed=3, primers=tuple(value_net_primers(net, uavs)))
+    env = make_env(scenario, 1, seed=3, primers=tuple(value_net_primers(net, uavs)))
+    episode = record_episode(policy, env)
     assert episode["action"].shape == (SMALL["max_steps"], uavs)
     assert not episode["status"].all(), "the episode should have faulty UAVs"
     actions, values = onnx_actions(session, episode["observation"], episode["adjacency"],
@@ -170,14 +171,14 @@ def test_onnxruntime_picks_the_torch_action(exported, uavs):
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_committed_checkpoint_agrees(variant, tmp_path):
     """A committed checkpoint (paper scenario, N = 10), checked at N = 10 and N = 20."""
-    path = CHECKPOINTS[variant]
-    policy, scenario, primers = load_checkpoint_policy(str(path))
-    assert scenario["uavs"] == 10
+    path = str(CHECKPOINTS[variant])
+    policy, env = load_checkpoint_policy(path)
+    assert env.base_env.n_agents == 10
     out = tmp_path / f"{variant}.onnx"
     export_onnx(value_net_of(policy), out, n_agents_example=10)
     for uavs in (10, 20):
-        policy, scenario, primers = load_checkpoint_policy(str(path), uavs=uavs)
-        check = verify_onnx(out, policy, scenario, primers=primers, seed=uavs, steps=80)
+        policy, env = load_checkpoint_policy(path, seed=uavs, uavs=uavs)
+        check = verify_onnx(out, policy, env, steps=80)
         assert check["steps"] == 80 and check["uavs"] == uavs
         assert check["agreement"] == 1.0, check
         assert check["max_abs_q_diff"] < 1e-3, check
@@ -192,13 +193,13 @@ def test_export_cli(tmp_path):
     assert "at N = 6" in proc.stdout
 
 
-def test_export_config_needs_checkpoint_and_out():
+def test_export_cli_needs_checkpoint_and_out():
     from hydra import compose, initialize_config_dir
-    from omegaconf.errors import MissingMandatoryValue
 
+    from ergn_rl.config.compose import conf_dir
     from ergn_rl.export import export_checkpoint
 
-    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose("export")
-    with pytest.raises(MissingMandatoryValue, match="checkpoint"):
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        cfg = compose("export", overrides=[f"checkpoint={CHECKPOINTS['dqn']}"])
+    with pytest.raises(ValueError, match="out is required"):
         export_checkpoint(cfg)

@@ -336,9 +336,10 @@ def onnx_actions(session, observation: np.ndarray, adjacency: np.ndarray,
 
 
 @torch.no_grad()
-def record_episode(policy, scenario: dict, *, seed: int = 0, primers: tuple = (),
-                   steps: int | None = None) -> dict:
-    """A greedy episode of ``policy`` (a ``QValueActor``) in one world of ``scenario``.
+def record_episode(policy, env, *, steps: int | None = None) -> dict:
+    """A greedy episode of ``policy`` (a ``QValueActor``) in ``env``, one world (batch ``[1]``)
+    with the transforms the policy needs (``ergn_rl.envs.make_env`` with its primers, or the env
+    of ``ergn_rl.load_policy``).
 
     Returns numpy arrays ``observation`` ``[T, N, D]``, ``adjacency`` ``[T, N, N]``,
     ``status`` ``[T, N]``, ``action`` ``[T, N]`` and ``action_value`` ``[T, N, 5]``: the inputs
@@ -346,9 +347,6 @@ def record_episode(policy, scenario: dict, *, seed: int = 0, primers: tuple = ()
     """
     from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
-    from ergn_rl.envs import make_env
-
-    env = make_env(scenario, 1, "cpu", seed, primers)
     steps = steps or env.base_env.config.max_steps
     keys = {"observation": OBSERVATION, "adjacency": ADJACENCY, "status": STATUS,
             "action": ACTION, "action_value": ACTION_VALUE}
@@ -366,16 +364,16 @@ def record_episode(policy, scenario: dict, *, seed: int = 0, primers: tuple = ()
     return {name: np.stack(v) for name, v in rec.items()}
 
 
-def verify_onnx(path: str | Path, policy, scenario: dict, *, primers: tuple = (), seed: int = 0,
-                steps: int | None = None) -> dict:
-    """Replay a greedy torch episode (:func:`record_episode`) through onnxruntime.
+def verify_onnx(path: str | Path, policy, env, *, steps: int | None = None) -> dict:
+    """Replay a greedy torch episode of ``policy`` in ``env`` (:func:`record_episode`) through
+    the onnxruntime session of ``path``.
 
     Returns ``{"steps", "uavs", "agreement", "max_abs_q_diff"}``: the fraction of the UAV-steps
     where onnxruntime's action equals the torch policy's, and the largest Q-value difference.
     """
     import onnxruntime as ort
 
-    episode = record_episode(policy, scenario, seed=seed, primers=primers, steps=steps)
+    episode = record_episode(policy, env, steps=steps)
     opts = ort.SessionOptions()
     opts.intra_op_num_threads = 1
     session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
