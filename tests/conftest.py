@@ -27,9 +27,9 @@ def compose(overrides: list[str], config_name: str = "config"):
 
 
 def run_cli(module: str, args: list[str], timeout: float = 300, check: bool = True,
-            **kwargs) -> subprocess.CompletedProcess:
+            extra_env: dict | None = None, **kwargs) -> subprocess.CompletedProcess:
     """``python -m <module> <args>`` from the repository root, output captured."""
-    env = {**os.environ, "WANDB_MODE": "offline", "OMP_NUM_THREADS": "1"}
+    env = {**os.environ, "WANDB_MODE": "offline", "OMP_NUM_THREADS": "1", **(extra_env or {})}
     proc = subprocess.run([sys.executable, "-m", module, *args], cwd=ROOT, env=env,
                           capture_output=True, text=True, timeout=timeout, **kwargs)
     if check and proc.returncode != 0:

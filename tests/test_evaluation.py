@@ -7,7 +7,7 @@ import math
 import pytest
 import torch
 
-from ergn_rl.evaluation import evaluate_policy, mean_ci, t_critical
+from ergn_rl.evaluation import evaluate_policy, fault_stats, mean_ci, t_critical
 from ergn_rl.policies.scripted import FrontierExplorer, RandomPolicy, move_towards
 
 SMALL = dict(size=8, uavs=3, max_steps=50)
@@ -76,24 +76,13 @@ def test_healthy_curve_counts_the_uavs_alive_after_each_step():
     assert s["healthy_final_mean"] == 0.0 and s["faults_mean"] == 3.0
 
 
-def _fault_diagnostic():
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "scripts" / "fault_diagnostic.py"
-    spec = importlib.util.spec_from_file_location("fault_diagnostic", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_fault_diagnostic_counts_waits_and_distances_by_hand():
     # UAV 0 runs dry at step 2 and is repaired at step 4 (wait 2; UAV 1, healthy, 5 cells away);
     # UAV 1 runs dry at step 3 and never recovers (UAV 0 is faulty then: no helper at all)
     status = torch.tensor([[[True, True], [True, True], [False, True], [False, False],
                             [True, False]]])
     pos = torch.tensor([[0.0, 0.0], [3.0, 4.0]]).expand(1, 5, 2, 2)
-    stats = _fault_diagnostic().fault_stats(pos, status)
+    stats = fault_stats(pos, status)
     assert stats["visible faults"] == 2 and stats["never repaired"] == 1
     assert stats["wait"].tolist() == [2.0]
     assert stats["nearest"].tolist() == [5.0, float("inf")]

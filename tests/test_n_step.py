@@ -12,10 +12,13 @@ from hypothesis import strategies as st
 from omegaconf import OmegaConf
 from tensordict import TensorDict
 
+from ergn_rl.config import validate_config
+from ergn_rl.envs import make_env, scenario_fields
+from ergn_rl.policies import make_qvalue_actor, make_value_net_from_cfg
 from ergn_rl.training import builders as B
-from ergn_rl.training.config import validate_config
 from ergn_rl.training.loop import train
 from ergn_rl.training.n_step import STEPS_KEY, n_step_returns
+from ergn_rl.training.replay import transition_keys
 from tests.conftest import compose
 
 
@@ -80,27 +83,26 @@ def test_matches_a_brute_force_loop(worlds, horizon, n, gamma, seed):
 
 
 def test_the_td_target_discounts_the_bootstrap_by_gamma_to_the_m(tiny):
-    cfg = compose([*tiny, "algo=ergn", "train.n_step=3"])
-    scenario = B.env_kwargs(cfg.env)
-    env = B.make_env(scenario, 2, "cpu", 0)
-    net = B.make_value_net_from_cfg(cfg.algo, env.base_env.obs_dim, "cpu")
-    actor = B.make_qvalue_actor(net, env.full_action_spec_unbatched)
-    td = B.make_postproc(cfg.train, cfg.env)(env.rollout(12, actor, break_when_any_done=False))
-    sample = n_step_returns(td.select(*B.transition_keys(net)), 3, cfg.train.gamma).reshape(-1)
-    loss_n, _ = B.make_loss(actor, cfg.train)
-    loss_1, _ = B.make_loss(actor, OmegaConf.merge(cfg.train, {"n_step": 1}))
+    cfg = compose([*tiny, "algo=ergn", "td.n_step=3"])
+    env = make_env(scenario_fields(cfg.env), 2, "cpu", 0)
+    net = make_value_net_from_cfg(cfg.algo, env.base_env.obs_dim, "cpu")
+    actor = make_qvalue_actor(net, env.full_action_spec_unbatched)
+    td = B.make_postproc(cfg.reward, cfg.env)(env.rollout(12, actor, break_when_any_done=False))
+    sample = n_step_returns(td.select(*transition_keys(net)), 3, cfg.td.gamma).reshape(-1)
+    loss_n, _ = B.make_loss(actor, cfg.td)
+    loss_1, _ = B.make_loss(actor, OmegaConf.merge(cfg.td, {"n_step": 1}))
     loss_1.load_state_dict(loss_n.state_dict())
     target_n = loss_n.value_estimator.value_estimate(sample.clone())
     target_1 = loss_1.value_estimator.value_estimate(sample.clone())  # ignores the key: gamma ** 1
     reward, m = sample["next", "agents", "train_reward"], sample[STEPS_KEY]
     assert (m == 3).any() and (m < 3).any()
-    bootstrap = (target_1 - reward) / cfg.train.gamma
-    assert torch.allclose(target_n, reward + cfg.train.gamma ** m * bootstrap, atol=1e-5)
+    bootstrap = (target_1 - reward) / cfg.td.gamma
+    assert torch.allclose(target_n, reward + cfg.td.gamma ** m * bootstrap, atol=1e-5)
 
 
 @pytest.mark.parametrize("override, message", [
-    (["train.n_step=0"], "train.n_step"),
-    (["algo=ergn_lstm", "train.seq_len=2", "train.n_step=3"], r"train\.n_step.*seq_len"),
+    (["td.n_step=0"], "td.n_step"),
+    (["algo=ergn_lstm", "replay.seq_len=2", "td.n_step=3"], r"td\.n_step.*seq_len"),
 ])
 def test_bad_n_step_is_refused(tiny, override, message):
     with pytest.raises(ValueError, match=message):
@@ -111,7 +113,7 @@ def test_n_step_runs_end_to_end_and_keeps_the_episode_metrics(tiny, tmp_path):
     rows = {}
     for n in (1, 3):
         run = tmp_path / f"n{n}"
-        summary = train(compose([*tiny, "algo=ergn_lstm", f"train.n_step={n}", "eval.episodes=0",
+        summary = train(compose([*tiny, "algo=ergn_lstm", f"td.n_step={n}", "eval.episodes=0",
                                  "logger=none"]), run)
         assert summary["updates"] > 0
         with open(run / "metrics.csv") as fh:

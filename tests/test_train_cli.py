@@ -90,8 +90,8 @@ def test_resume_continues_the_frame_count(tiny, tmp_path):
     first_seconds = json.loads((run / "summary.json").read_text())["train_seconds"]
     # the buffer is not checkpointed: with init_random_frames=800 the resumed run first refills
     # 800 world-steps (2 batches), then learns on the third
-    run_cli("ergn_rl.train", ["algo=dgn", *tiny, f"resume={run}", "train.total_frames=2800",
-                              "train.init_random_frames=800",
+    run_cli("ergn_rl.train", ["algo=dgn", *tiny, f"resume={run}", "loop.total_frames=2800",
+                              "loop.init_random_frames=800",
                               f"hydra.run.dir={tmp_path / 'resume'}"])
     rows = _rows(run)
     frames = [int(r["frames"]) for r in rows]
@@ -117,7 +117,7 @@ def _wait_for(path, proc, timeout=120):
 
 def test_killed_run_resumes_from_its_last_checkpoint(tiny, tmp_path):
     run = tmp_path / "run"
-    proc = _start(["algo=ergn", *tiny, "train.total_frames=400000", "train.checkpoint_every=400",
+    proc = _start(["algo=ergn", *tiny, "loop.total_frames=400000", "loop.checkpoint_every=400",
                    f"hydra.run.dir={run}"], tmp_path)
     _wait_for(run / "checkpoints" / "last.pt", proc)
     time.sleep(0.5)
@@ -127,7 +127,7 @@ def test_killed_run_resumes_from_its_last_checkpoint(tiny, tmp_path):
     assert saved >= 400
     target = saved + 800
     run_cli("ergn_rl.train", ["algo=ergn", *tiny, f"resume={run}",
-                              f"train.total_frames={target}", "eval.episodes=0",
+                              f"loop.total_frames={target}", "eval.episodes=0",
                               f"hydra.run.dir={tmp_path / 'resume'}"])
     ckpt = torch.load(run / "checkpoints" / "last.pt", weights_only=True)
     assert ckpt["counters"]["frames"] == target
@@ -135,7 +135,7 @@ def test_killed_run_resumes_from_its_last_checkpoint(tiny, tmp_path):
 
 def test_sigterm_saves_a_checkpoint_and_exits_cleanly(tiny, tmp_path):
     run = tmp_path / "run"
-    proc = _start(["algo=dqn", *tiny, "train.total_frames=400000", "train.checkpoint_every=400",
+    proc = _start(["algo=dqn", *tiny, "loop.total_frames=400000", "loop.checkpoint_every=400",
                    f"hydra.run.dir={run}"], tmp_path)
     _wait_for(run / "checkpoints" / "last.pt", proc)
     proc.send_signal(signal.SIGTERM)
@@ -159,7 +159,7 @@ def test_multirun_sweep_and_report(launcher, tiny, tmp_path):
     sweep = tmp_path / "sweep"
     extra = [] if launcher == "basic" else ["hydra/launcher=local", "hydra.launcher.n_jobs=2"]
     run_cli("ergn_rl.train", ["-m", *extra, "algo=dqn,ergn", "seed=0,1", *tiny,
-                              "train.total_frames=800", f"hydra.sweep.dir={sweep}"])
+                              "loop.total_frames=800", f"hydra.sweep.dir={sweep}"])
     assert len(list(sweep.glob("*/metrics.csv"))) == 4
     page = tmp_path / "page.md"
     page.write_text("intro\n<!-- results:start -->\nold\n<!-- results:end -->\n"
@@ -188,8 +188,8 @@ def test_scripted_baseline_evaluates_from_the_cli(tmp_path):
 def test_bad_values_fail_fast_from_the_cli(tmp_path):
     proc = run_cli("ergn_rl.train", ["env.uavs=0", f"hydra.run.dir={tmp_path}"], check=False)
     assert proc.returncode != 0 and "uavs" in proc.stderr
-    proc = run_cli("ergn_rl.train", ["train.gamma=1.5", f"hydra.run.dir={tmp_path}"], check=False)
-    assert proc.returncode != 0 and "train.gamma" in proc.stderr and "[0, 1]" in proc.stderr
+    proc = run_cli("ergn_rl.train", ["td.gamma=1.5", f"hydra.run.dir={tmp_path}"], check=False)
+    assert proc.returncode != 0 and "td.gamma" in proc.stderr and "[0, 1]" in proc.stderr
     proc = run_cli("ergn_rl.train", ["algo=nope", f"hydra.run.dir={tmp_path}"], check=False)
     assert proc.returncode != 0 and "algo" in proc.stderr
     assert not (tmp_path / "metrics.csv").exists()
@@ -197,7 +197,7 @@ def test_bad_values_fail_fast_from_the_cli(tmp_path):
 
 def test_wandb_logger_runs_offline(tiny, tmp_path):
     run = tmp_path / "run"
-    run_cli("ergn_rl.train", ["algo=dqn", *tiny, "logger=wandb", "train.total_frames=800",
+    run_cli("ergn_rl.train", ["algo=dqn", *tiny, "logger=wandb", "loop.total_frames=800",
                               "eval.episodes=0", f"hydra.run.dir={run}"])
     assert list((run / "logs").rglob("offline-run-*")), "no offline wandb run written"
 

@@ -9,7 +9,6 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 from tensordict import TensorDict
-
 from torchrl.collectors import Collector
 
 from ergn_rl.config import validate_config

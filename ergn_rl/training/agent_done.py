@@ -5,9 +5,9 @@ The loss needs done/terminated flags with the reward's shape ``[..., N, 1]`` und
 multi-agent examples do this with a collector ``postproc``; torchrl 0.14.1 ships none, so here
 it is.
 
-| reads                                 | writes                                       |
-|---------------------------------------|----------------------------------------------|
-| ``("next", "done" / "terminated")`` [*B, 1] | ``("next", "agents", "done" / "terminated")`` [*B, N, 1] |
+| reads                                         | writes                                         |
+|-----------------------------------------------|------------------------------------------------|
+| ``("next", "done" / "terminated")`` [*B, 1]   | ``("next", "agents", "done" / ...)`` [*B, N, 1] |
 """
 
 from __future__ import annotations

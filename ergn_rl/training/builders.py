@@ -112,5 +112,4 @@ def make_collector(cfg: DictConfig, env, explore_policy, frames: int, primers: t
     return collector
 
 
-__all__ = ["make_exploration", "epsilon_at", "make_loss", "make_postproc", "make_collector",
-           "torch"]
+__all__ = ["make_exploration", "epsilon_at", "make_loss", "make_postproc", "make_collector"]

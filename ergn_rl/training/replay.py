@@ -3,7 +3,7 @@ the recurrent variant's sequence training (slices, burn-in).
 
 | function                | what it does                                                    |
 |-------------------------|-----------------------------------------------------------------|
-| transition_keys         | the keys one stored transition needs (what the net reads, now and next) |
+| transition_keys         | the keys one transition stores (what the net reads, now and next) |
 | buffer_capacity         | ``replay.buffer_size`` or ``replay.buffer_gb``, checked against memory |
 | make_replay_buffer      | ``TensorDictReplayBuffer`` (uniform, prioritized or slices)        |
 | refresh_recurrent_state | R2D2's burn-in on a sampled ``[n, burn_in + T]`` run               |
