@@ -158,3 +158,21 @@ def set_rng_state(state: dict) -> None:
     torch.set_rng_state(state["torch"])
     if "cuda" in state and torch.cuda.is_available():
         torch.cuda.set_rng_state_all(state["cuda"])
+
+
+SLIM_KEYS = ("config", "value_net", "counters")
+
+
+def slim(src: str | Path, dst: str | Path) -> Path:
+    """Save the policy part of ``src`` (config, weights, counters) as ``dst``: what
+    ``docs/results/`` keeps of each run (no optimizer, no target network)."""
+    ckpt = load_checkpoint(src)
+    return save_checkpoint(dst, {k: ckpt[k] for k in SLIM_KEYS})
+
+
+if __name__ == "__main__":  # python -m ergn_rl.policies.checkpoint slim SRC DST
+    import sys
+
+    if len(sys.argv) != 4 or sys.argv[1] != "slim":
+        raise SystemExit("usage: python -m ergn_rl.policies.checkpoint slim SRC.pt DST.pt")
+    slim(sys.argv[2], sys.argv[3])

@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# One training run: pick its best checkpoint on 20 validation episodes (seed 777), evaluate that
+# one on the 100 test episodes (seed 12345, GIF every 4th step) -> RUN/evaluation, and the last
+# checkpoint on the same episodes -> RUN/evaluation_final.   bash scripts/select_and_evaluate.sh RUN
+# (REUSE_EVAL=1: skip a run that already has both evaluations)
+set -euo pipefail
+PY=${PY:-.venv/bin/python}
+run=${1%/}
+if [ -n "${REUSE_EVAL:-}" ] && [ -f "$run/evaluation/summary.json" ] \
+    && [ -f "$run/evaluation_final/summary.json" ]; then exit 0; fi
+OMP_NUM_THREADS=1 $PY -m ergn_rl.select "$run" --episodes 20
+OMP_NUM_THREADS=1 $PY -m ergn_rl.evaluate checkpoint="$run/checkpoints/best.pt" episodes=100 \
+  gif_every=4 out_dir="$run/evaluation" hydra.run.dir="$run/evaluation"
+OMP_NUM_THREADS=1 $PY -m ergn_rl.evaluate checkpoint="$run/checkpoints/last.pt" episodes=100 \
+  gif=false out_dir="$run/evaluation_final" hydra.run.dir="$run/evaluation_final"
