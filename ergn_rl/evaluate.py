@@ -22,6 +22,7 @@ from ergn_rl.envs import make_env, scenario_fields
 from ergn_rl.evaluation import EvalResult, rollout
 from ergn_rl.evaluation.outputs import format_table, save_eval_outputs
 from ergn_rl.policies import load_policy, make_scripted_policy
+from ergn_rl.policies.checkpoint import config_of, load_checkpoint
 from ergn_rl.policies.scripted import SCRIPTED
 
 
@@ -64,8 +65,6 @@ def main(cfg: DictConfig) -> float:
 
 
 def _trained_variant(path: str) -> str:
-    from ergn_rl.policies.checkpoint import config_of, load_checkpoint
-
     return str(config_of(load_checkpoint(path)).algo.name)
 
 

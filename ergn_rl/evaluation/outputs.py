@@ -7,6 +7,7 @@ import csv
 import json
 from pathlib import Path
 
+from ergn_rl.envs import save_gif
 from ergn_rl.evaluation.metrics import EvalResult
 from ergn_rl.evaluation.stats import mean_ci
 
@@ -71,8 +72,6 @@ def save_eval_outputs(result: EvalResult, out_dir: str | Path, label: str = "pol
                              cells=result.cells)
     if result.frames:
         import imageio.v2 as imageio
-
-        from ergn_rl.envs import save_gif
 
         save_gif(result.frames, out / "episode.gif")
         imageio.imwrite(out / "final_frame.png", result.frames[-1])
