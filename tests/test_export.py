@@ -14,7 +14,7 @@ onnx = pytest.importorskip("onnx")
 
 from ergn_rl.envs import UAVExplorationEnv, make_env  # noqa: E402
 from ergn_rl.export import load_checkpoint_policy, value_net_of  # noqa: E402
-from ergn_rl.modules import rescue_mask  # noqa: E402
+from ergn_rl.modules import plain_mask, rescue_mask  # noqa: E402
 from ergn_rl.policies import (  # noqa: E402
     VARIANTS,
     make_qvalue_actor,
@@ -150,11 +150,8 @@ def test_graph_interface(exported):
     assert outputs == expected_out
 
 
-@pytest.mark.parametrize("uavs", [SMALL["uavs"], 7])
-def test_onnxruntime_picks_the_torch_action(exported, uavs):
-    """A recorded greedy episode (faults included), replayed through onnxruntime with its own
-    recurrent state: the same action at every step, at the traced N and at another N."""
-    variant, net, session = exported
+def _episode(net, uavs: int) -> dict:
+    """A greedy torch episode of ``net`` on ``SMALL`` with ``uavs`` UAVs (faults included)."""
     scenario = {**SMALL, "uavs": uavs}
     spec = UAVExplorationEnv(**scenario, batch_size=[1]).full_action_spec_unbatched
     policy = make_qvalue_actor(net, spec).eval()
@@ -162,10 +159,54 @@ def test_onnxruntime_picks_the_torch_action(exported, uavs):
     episode = record_episode(policy, env)
     assert episode["action"].shape == (SMALL["max_steps"], uavs)
     assert not episode["status"].all(), "the episode should have faulty UAVs"
+    return episode
+
+
+@pytest.mark.parametrize("uavs", [SMALL["uavs"], 7])
+def test_onnxruntime_picks_the_torch_action(exported, uavs):
+    """A recorded greedy episode, replayed through onnxruntime with its own recurrent state:
+    the same action at every step, at the traced N and at another N."""
+    _, net, session = exported
+    episode = _episode(net, uavs)
     actions, values = onnx_actions(session, episode["observation"], episode["adjacency"],
                                    episode["status"])
     np.testing.assert_array_equal(actions, episode["action"])
     np.testing.assert_allclose(values, episode["action_value"], atol=1e-5, rtol=1e-5)
+
+
+def _needs(variant: str, adjacency: np.ndarray, status: np.ndarray) -> np.ndarray:
+    """``[N, N]`` bool: row i = the UAVs whose inputs UAV i's action depends on (one layer)."""
+    adj, st = torch.from_numpy(adjacency), torch.from_numpy(status)
+    if variant == "dqn":
+        return np.eye(len(status), dtype=bool)
+    return (plain_mask(adj) if variant == "dgn" else rescue_mask(adj, st)).numpy()
+
+
+def test_each_uav_needs_only_its_mask_row(exported):
+    """Decentralised use (docs/deployment.md): UAV i runs the graph on itself plus the UAVs of its
+    mask row (DQN: none, DGN: its neighbours, ERGN: its whole rescue group), itself first, with
+    its own recurrent state, and gets the whole swarm's action and Q-values for itself."""
+    variant, net, session = exported
+    episode = _episode(net, 7)
+    state = {}
+    for t in range(episode["action"].shape[0]):
+        full = {k: episode[k][t] for k in ("observation", "adjacency", "status")}
+        if variant == "ergn_lstm" and not state:
+            state = {k: np.zeros((7, 2, 8), np.float32) for k in ("h", "c")}
+        out = session.run(None, {**full, **state})
+        needs = _needs(variant, full["adjacency"], full["status"])
+        for i in range(7):
+            rows = [i] + [j for j in np.flatnonzero(needs[i]) if j != i]
+            local = {k: v[rows] if k != "adjacency" else v[np.ix_(rows, rows)]
+                     for k, v in full.items()}
+            for k, v in state.items():  # its own state; the others' rows do not matter
+                local[k] = np.zeros_like(v[rows])
+                local[k][0] = v[i]
+            mine = session.run(None, local)
+            assert mine[0][0] == out[0][i], (t, i)
+            np.testing.assert_allclose(mine[1][0], out[1][i], atol=1e-5, rtol=1e-5)
+        if state:
+            state = {"h": out[2], "c": out[3]}
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
