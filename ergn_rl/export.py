@@ -19,6 +19,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from ergn_rl.config.cli import run_entry_point, user_errors_in_one_line
 from ergn_rl.config.compose import conf_dir
+from ergn_rl.policies import load_policy
+from ergn_rl.policies.onnx_export import export_onnx, verify_onnx
 
 __all__ = ["export_checkpoint", "load_checkpoint_policy", "value_net_of"]
 
@@ -26,8 +28,6 @@ __all__ = ["export_checkpoint", "load_checkpoint_policy", "value_net_of"]
 def load_checkpoint_policy(path: str, seed: int = 0, **scenario_overrides) -> tuple:
     """``(greedy policy, one-world env)`` of a checkpoint, on its trained scenario with
     ``scenario_overrides`` (e.g. ``uavs=20``). The only place that loads a checkpoint."""
-    from ergn_rl.policies import load_policy
-
     return load_policy(path, batch_size=[1], seed=seed, **scenario_overrides)
 
 
@@ -39,8 +39,6 @@ def value_net_of(policy) -> torch.nn.Module:
 def export_checkpoint(cfg: DictConfig) -> dict:
     """Export (and verify) ``cfg.checkpoint`` to ``cfg.out``; returns the export's record with
     ``"verify"`` (see :func:`~ergn_rl.policies.onnx_export.verify_onnx`) when asked."""
-    from ergn_rl.policies.onnx_export import export_onnx, verify_onnx
-
     for field in ("checkpoint", "out"):
         if OmegaConf.is_missing(cfg, field) or not cfg[field]:
             raise ValueError(f"invalid config: {field} is required (python -m ergn_rl.export "

@@ -45,6 +45,7 @@ import torch
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from tensordict.utils import unravel_key
 from torch import nn
+from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from ergn_rl.envs.keys import (
     ACTION,
@@ -345,8 +346,6 @@ def record_episode(policy, env, *, steps: int | None = None) -> dict:
     ``status`` ``[T, N]``, ``action`` ``[T, N]`` and ``action_value`` ``[T, N, 5]``: the inputs
     the policy acted on at each step and what it chose (``T``: ``steps`` or the episode).
     """
-    from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
-
     steps = steps or env.base_env.config.max_steps
     keys = {"observation": OBSERVATION, "adjacency": ADJACENCY, "status": STATUS,
             "action": ACTION, "action_value": ACTION_VALUE}
