@@ -22,24 +22,13 @@ from __future__ import annotations
 import argparse
 
 import torch
+from fault_diagnostic import load  # the sibling script's loader (scripts/ is on sys.path)
 
-from ergn_rl import load_policy
-from ergn_rl.config import compose_config
-from ergn_rl.envs import make_env, scenario_fields
 from ergn_rl.evaluation import rollout
 from ergn_rl.modules import rescue_components
-from ergn_rl.policies.scripted import SCRIPTED, make_scripted_policy
+from ergn_rl.policies.scripted import SCRIPTED
 
 UNREACHED = 1 << 20
-
-
-def load(policy: str, episodes: int, seed: int):
-    """``(policy, env)`` for a checkpoint path or a scripted policy's name (paper scenario)."""
-    if policy not in SCRIPTED:
-        return load_policy(policy, [episodes], seed)
-    scenario = scenario_fields(compose_config([], "evaluate").env)
-    env = make_env(scenario, episodes, "cpu", seed)
-    return make_scripted_policy(policy, env.base_env), env
 
 
 def adjacency_from(position: torch.Tensor, comm_d2: int) -> torch.Tensor:

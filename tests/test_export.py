@@ -244,3 +244,28 @@ def test_export_cli_needs_checkpoint_and_out():
         cfg = compose("export", overrides=[f"checkpoint={CHECKPOINTS['dqn']}"])
     with pytest.raises(ValueError, match="out is required"):
         export_checkpoint(cfg)
+
+
+def test_rescue_group_hops_by_hand():
+    """scripts/rescue_group_hops.py on a path 0-1-2-3-4 with 1 and 3 faulty (groups {0, 1, 2}
+    and {2, 3, 4} merge through 2) plus a lone faulty UAV 5 far away: diameters 4 and 0."""
+    import importlib.util
+    import sys
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        spec = importlib.util.spec_from_file_location("hops", ROOT / "scripts/rescue_group_hops.py")
+        hops = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(hops)
+    finally:
+        sys.path.remove(str(ROOT / "scripts"))
+    position = torch.tensor([[[0, 0], [4, 0], [8, 0], [12, 0], [16, 0], [29, 29]]])
+    adjacency = hops.adjacency_from(position, comm_d2=16)
+    status = torch.tensor([[True, False, True, False, True, False]])
+    stats = hops.group_hops(adjacency, status)
+    assert sorted(stats["diameter"].tolist()) == [0, 4]
+    assert sorted(stats["size"].tolist()) == [1, 5]
+    assert sorted(stats["faulty"].tolist()) == [1, 2]
+    assert sorted(stats["eccentricity"].tolist()) == [0, 2, 3, 3, 4, 4]
+    assert torch.equal(stats["eccentricity_inside"].sort().values,
+                       stats["eccentricity"].sort().values)
