@@ -154,6 +154,19 @@ def test_multi_sync_collector_with_two_workers(tiny, tmp_path):
     assert int(rows[-1]["frames"]) >= 1600 and int(rows[-1]["updates"]) > 0
 
 
+def test_ray_collector_trains_a_checkpoint_that_evaluates(tiny, tmp_path):
+    pytest.importorskip("ray")
+    run = tmp_path / "run"
+    run_cli("ergn_rl.train", ["algo=dgn", *tiny, "collector=ray", "collector.workers=2",
+                              "eval.episodes=0", f"hydra.run.dir={run}"])
+    rows = _rows(run)
+    assert int(rows[-1]["frames"]) >= 1600 and int(rows[-1]["updates"]) > 0
+    out = tmp_path / "eval"
+    run_cli("ergn_rl.evaluate", [f"checkpoint={run}/checkpoints/final.pt", "episodes=4",
+                                 "gif=false", f"out_dir={out}", f"hydra.run.dir={out}"])
+    assert 0 < json.loads((out / "summary.json").read_text())["coverage_final_mean"] <= 64
+
+
 @pytest.mark.parametrize("launcher", ["basic", "local"])
 def test_multirun_sweep_and_report(launcher, tiny, tmp_path):
     sweep = tmp_path / "sweep"

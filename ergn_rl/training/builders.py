@@ -104,7 +104,7 @@ def make_collector(cfg: DictConfig, env, explore_policy, frames: int, primers: t
 
         return make_ray_collector(factory, explore_policy, workers=int(cfg.collector.workers),
                                   address=cfg.collector.address, postproc=postproc,
-                                  device="cpu", **common)
+                                  device="cpu", seed=int(cfg.seed), **common)
     collector = MultiSyncCollector([factory] * int(cfg.collector.workers), explore_policy,
                                    device="cpu", postproc=postproc,
                                    auto_register_policy_transforms=False, **common)
