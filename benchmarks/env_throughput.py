@@ -9,26 +9,57 @@ Three ways of stepping B worlds of N UAVs (the class defaults of docs/environmen
   ``max_steps`` steps), to show the wrapper's overhead.
 
 Each row runs a few short repeats and reports the best and the median (the machine is shared:
-the median shows interference, the best is the figure to compare).
+the median shows interference, the best is the figure to compare). ``--baseline REV`` also
+builds the environment of git revision ``REV`` (``ergn_rl/envs`` extracted to a temporary
+folder) and times it in turns with this tree's, repeat by repeat, so that both see the same
+load; the last column is this tree's best rate over the baseline's.
 
     .venv/bin/python benchmarks/env_throughput.py                 # B = 1, 64, 1024, 8192
     .venv/bin/python benchmarks/env_throughput.py --batch 1024 --threads 1 --seconds 2
+    .venv/bin/python benchmarks/env_throughput.py --batch 1024 --threads 1 --baseline HEAD~3
     .venv/bin/python benchmarks/env_throughput.py --batch 1024 --profile   # top ops of a step
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
+import io
 import statistics
+import subprocess
 import sys
+import tarfile
+import tempfile
 import time
 from pathlib import Path
 
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
 from ergn_rl.envs import UAVExplorationEnv  # noqa: E402
+
+
+def baseline_env_class(rev: str):
+    """``UAVExplorationEnv`` of git revision ``rev``, imported from a temporary copy of its
+    ``ergn_rl/envs`` (the package imports nothing else from ``ergn_rl``)."""
+    tar = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "ergn_rl/envs"],
+                         capture_output=True, check=True).stdout
+    tmp = Path(tempfile.mkdtemp(prefix="env_baseline_"))
+    tarfile.open(fileobj=io.BytesIO(tar)).extractall(tmp, filter="data")
+    pkg = tmp / "ergn_rl" / "envs"
+    name = "_baseline_envs"
+    spec = importlib.util.spec_from_file_location(name, pkg / "__init__.py",
+                                                  submodule_search_locations=[str(pkg)])
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module.UAVExplorationEnv
+
+
+CLOCK = {"wall": time.perf_counter, "cpu": time.process_time}
+clock = time.perf_counter  # set by --clock
 
 
 def _steps_for(batch: int, seconds: float, per_step_guess: float) -> int:
@@ -38,19 +69,19 @@ def _steps_for(batch: int, seconds: float, per_step_guess: float) -> int:
 def bench_torchrl_step(env, steps, gen):
     td = env.reset()
     acts = torch.randint(0, 5, (64, *env.batch_size, env.n_agents), generator=gen)
-    t0 = time.perf_counter()
+    t0 = clock()
     for i in range(steps):
         td["agents", "action"] = acts[i % 64]
         _, td = env.step_and_maybe_reset(td)
-    return time.perf_counter() - t0
+    return clock() - t0
 
 
 def bench_rand_step(env, steps, gen):
     td = env.reset()
-    t0 = time.perf_counter()
+    t0 = clock()
     for _ in range(steps):
         td = env.step_mdp(env.rand_step(td))
-    return time.perf_counter() - t0
+    return clock() - t0
 
 
 def bench_raw(env, steps, gen):
@@ -58,25 +89,24 @@ def bench_raw(env, steps, gen):
     w, n = env._W, env.n_agents
     acts = torch.randint(0, 5, (64, w * n), generator=gen)
     horizon = env.config.max_steps
-    t0 = time.perf_counter()
+    t0 = clock()
     for i in range(steps):
         env._raw_step(acts[i % 64])
         if (i + 1) % horizon == 0:
             env._reset_worlds(None, None, None)
-    return time.perf_counter() - t0
+    return clock() - t0
 
 
 MODES = {"torchrl step": bench_torchrl_step, "torchrl rand_step": bench_rand_step,
          "raw": bench_raw}
 
 
-def profile(batch, gen, steps=20, sense_radius=5, beacon_radius=0):
+def profile(batch, gen, env_kwargs, steps=20):
     """Self CPU time per step of the ops of the raw step, largest first."""
     from torch.profiler import ProfilerActivity
     from torch.profiler import profile as torch_profile
 
-    env = UAVExplorationEnv(batch_size=[batch], seed=0, sense_radius=sense_radius,
-                            beacon_radius=beacon_radius)
+    env = UAVExplorationEnv(batch_size=[batch], seed=0, **env_kwargs)
     env.reset()
     acts = torch.randint(0, 5, (steps, batch * env.n_agents), generator=gen)
     for i in range(5):
@@ -93,6 +123,29 @@ def profile(batch, gen, steps=20, sense_radius=5, beacon_radius=0):
               f"{str(e.input_shapes)[:70]}")
 
 
+def time_rows(envs: dict, mode: str, batch: int, args, gen) -> dict:
+    """``{label: (step times)}`` of ``mode`` for each env, the envs timed in turns per repeat."""
+    fn = MODES[mode]
+    steps = None
+    for env in envs.values():
+        dt = fn(env, 10, gen) / 10  # warm-up and a guess of the step time
+        steps = steps or _steps_for(batch, args.seconds, dt)
+    times: dict = {label: [] for label in envs}
+    for _ in range(args.repeats):
+        for label, env in envs.items():
+            times[label].append(fn(env, steps, gen) / steps)
+    return times
+
+
+def env_kwargs_of(args) -> dict:
+    kw = dict(sense_radius=args.sense_radius, beacon_radius=args.beacon_radius)
+    if args.no_frontier_sensors:
+        kw["frontier_sensors"] = False
+    if args.no_near_offsets:
+        kw["near_offsets"] = False
+    return kw
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--batch", type=int, nargs="*", default=[1, 64, 1024, 8192])
@@ -101,38 +154,50 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--modes", nargs="*", default=list(MODES))
     ap.add_argument("--sense-radius", type=int, default=5,
-                    help="0 disables the frontier features (and their bookkeeping)")
+                    help="0 makes the frontier features 0 (and skips their bookkeeping)")
     ap.add_argument("--beacon-radius", type=int, default=0,
                     help="> 0 adds the 6 beacon features (conf/env/paper.yaml: 15)")
+    ap.add_argument("--no-frontier-sensors", action="store_true",
+                    help="env.frontier_sensors=false: no frontier features, no summed-area table")
+    ap.add_argument("--no-near-offsets", action="store_true",
+                    help="env.near_offsets=false: neighbour counts by direction only")
+    ap.add_argument("--baseline", metavar="REV",
+                    help="also time the env of this git revision, in turns with this tree's")
+    ap.add_argument("--clock", choices=list(CLOCK), default="wall",
+                    help="cpu: this process's CPU time (less sensitive to other jobs on a "
+                         "shared machine with --threads 1)")
     ap.add_argument("--profile", action="store_true",
                     help="print the most expensive ops of the raw step (first --batch)")
     args = ap.parse_args(argv)
+    global clock
+    clock = CLOCK[args.clock]
     torch.set_num_threads(args.threads)
     gen = torch.Generator().manual_seed(0)
-    obs_dim = UAVExplorationEnv.observation_dim(beacon_radius=args.beacon_radius)
-    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, defaults "
-          f"(L=30, N=10, obs_dim={obs_dim}), "
-          f"sense_radius={args.sense_radius}, beacon_radius={args.beacon_radius}")
+    kw = env_kwargs_of(args)
+    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, {args.clock} clock, "
+          "L=30, N=10, "
+          f"obs_dim={UAVExplorationEnv.observation_dim(**kw)}, "
+          + ", ".join(f"{k}={v}" for k, v in kw.items()))
     if args.profile:
-        profile(args.batch[0], gen, sense_radius=args.sense_radius,
-                beacon_radius=args.beacon_radius)
+        profile(args.batch[0], gen, kw)
         return
-    print(f"{'B':>6} {'mode':18} {'ms/step best':>12} {'agent-steps/s best':>19} "
-          f"{'median':>10}")
+    classes = {"this tree": UAVExplorationEnv}
+    if args.baseline:
+        classes = {f"baseline {args.baseline}": baseline_env_class(args.baseline), **classes}
+    print(f"{'B':>6} {'mode':18} {'env':18} {'ms/step best':>12} {'agent-steps/s best':>19} "
+          f"{'median':>10}" + (f" {'ratio':>6}" if args.baseline else ""))
     for b in args.batch:
-        env = UAVExplorationEnv(batch_size=[b] if b > 1 else [], seed=0,
-                                sense_radius=args.sense_radius, beacon_radius=args.beacon_radius)
+        envs = {label: cls(batch_size=[b] if b > 1 else [], seed=0, **kw)
+                for label, cls in classes.items()}
+        n = next(iter(envs.values())).n_agents
         for mode in args.modes:
-            fn = MODES[mode]
-            dt = fn(env, 10, gen) / 10  # warm-up and a guess of the step time
-            steps = _steps_for(b, args.seconds, dt)
-            rates, times = [], []
-            for _ in range(args.repeats):
-                t = fn(env, steps, gen) / steps
-                times.append(t)
-                rates.append(b * env.n_agents / t)
-            print(f"{b:>6} {mode:18} {min(times) * 1e3:12.3f} {max(rates):19,.0f} "
-                  f"{statistics.median(rates):10,.0f}", flush=True)
+            times = time_rows(envs, mode, b, args, gen)
+            best = {label: min(t) for label, t in times.items()}
+            for label, t in times.items():
+                ratio = f" {best[next(iter(best))] / best[label]:6.2f}" if args.baseline else ""
+                print(f"{b:>6} {mode:18} {label:18} {best[label] * 1e3:12.3f} "
+                      f"{b * n / best[label]:19,.0f} "
+                      f"{statistics.median(b * n / x for x in t):10,.0f}{ratio}", flush=True)
 
 
 if __name__ == "__main__":

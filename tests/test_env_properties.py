@@ -455,3 +455,28 @@ def test_without_frontier_sensors_no_summed_area_table_is_kept():
     env = UAVExplorationEnv(size=9, uavs=4, batch_size=[3], seed=0, frontier_sensors=False)
     env.rollout(5)
     assert env._s.sat is None and not env._tables.frontier
+
+
+@SETTINGS
+@given(cfg=configs(), data=st.data())
+def test_pair_codes_equal_the_table_lookup_written_out(cfg, data):
+    """The pair codes (one key lookup per UAV, then a broadcast difference) equal the pair-code
+    table read at ``(dx + L-1) * (2L-1) + (dy + L-1)``, plus ``(2L-1)^2`` when j is no rescuer,
+    pair by pair, with ``not_neighbour`` on the diagonal."""
+    batch, n, size = 3, cfg["uavs"], cfg["size"]
+    env = UAVExplorationEnv(**cfg, batch_size=[batch], seed=0)
+    pos, _ = given_state(cfg, batch, data.draw)
+    cell = (pos[..., 0] * size + pos[..., 1]).view(-1)
+    rescuer = torch.tensor(data.draw(st.lists(st.booleans(), min_size=batch * n,
+                                              max_size=batch * n)))
+    t, span = env._tables, 2 * size - 1
+    dx = pos[:, None, :, 0] - pos[:, :, None, 0]  # [B, i, j]: j minus i
+    dy = pos[:, None, :, 1] - pos[:, :, None, 1]
+    rel = (dx + size - 1) * span + (dy + size - 1)
+    for who in (rescuer, None):
+        no_rescuer = torch.ones(batch, 1, n, dtype=torch.int64) if who is None else \
+            (~who).view(batch, 1, n).long()
+        want = t.pair_code[rel + span * span * no_rescuer]
+        want[:, range(n), range(n)] = t.not_neighbour
+        got = env._builder.pair_codes(cell, who).view(batch, n, n)
+        assert torch.equal(got, want)

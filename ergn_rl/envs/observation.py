@@ -195,10 +195,14 @@ class ObservationTables:
             self.frontier_sign = sign.to(device)  # [12, 4]
             self.frontier_inv_area = inv_area.to(device)  # [C, 4]
         # pair codes (pair_code_table): u[c] is the cell's key, rel = u_j - u_i + rel_const
+        # (+ rel_span when j cannot rescue); pair_keys[c] = (u, u + rel_const, u + rel_const +
+        # rel_span), so that one lookup per UAV gives its key as i and both keys as j
         span = 2 * size - 1
         self.rel_span = span * span
         self.rel_const = (size - 1) * span + (size - 1)
-        self.u = (xs * span + ys).to(torch.int32).to(device)  # [C]
+        u = xs * span + ys
+        keys = torch.stack([u, u + self.rel_const, u + self.rel_const + self.rel_span], 1)
+        self.pair_keys = keys.to(torch.int32).to(device)  # [C, 3]
         self.pair_code = pair_code_table(size, cfg.comm_d2, cfg.rescue_d2,
                                          cfg.near_offsets).to(device)
         self.xy_float = torch.stack([xs, ys], 1).to(torch.float32).to(device)  # [C, 2] (x, y)
@@ -228,18 +232,18 @@ class ObservationBuilder:
         self.ones = torch.full((m, n), 1.0 / n, dtype=torch.float32, device=device)
         self.sat_w = t.sat_stride
 
-    def pair_codes(self, u: torch.Tensor, rescuer: torch.Tensor | None) -> torch.Tensor:
-        """Pair codes ``[W*N*N]`` uint8 (row i, column j) for UAVs with relative-position keys
-        ``u`` (int32 ``[W, N]``): neighbour bucket or ``not_neighbour``, plus RESCUER where j is
-        a ``rescuer`` (``[W*N]`` bool, None: nobody) within rescue_range. Diagonal:
-        ``not_neighbour``.
+    def pair_codes(self, cell: torch.Tensor, rescuer: torch.Tensor | None) -> torch.Tensor:
+        """Pair codes ``[W*N*N]`` uint8 (row i, column j) for UAVs on ``cell`` (``[W*N]``):
+        neighbour bucket or ``not_neighbour``, plus RESCUER where j is a ``rescuer`` (``[W*N]``
+        bool, None: nobody) within rescue_range. Diagonal: ``not_neighbour``.
         """
         t, W, N = self.t, self.W, self.N
+        keys = t.pair_keys.index_select(0, cell).view(W, N, 3)
         if rescuer is None:
-            uj = u + (t.rel_const + t.rel_span)
+            uj = keys[..., 2]
         else:
-            uj = (~rescuer).view(W, N).to(torch.int32).mul_(t.rel_span).add_(t.rel_const).add_(u)
-        torch.sub(uj.unsqueeze(1), u.unsqueeze(2), out=self.rel)
+            uj = torch.where(rescuer.view(W, N), keys[..., 1], keys[..., 2])
+        torch.sub(uj.unsqueeze(1), keys[..., 0].unsqueeze(2), out=self.rel)
         code = torch.index_select(t.pair_code, 0, self.rel.view(-1), out=self.code8)
         code.view(W, N, N).diagonal(dim1=1, dim2=2).fill_(t.not_neighbour)
         return code
@@ -300,9 +304,8 @@ class ObservationBuilder:
             return
         corners = t.frontier_corners.index_select(0, cell).view(W, N * 12)
         vals = torch.gather(sat.view(W, self.sat_w), 1, corners).view(W * N, 12)
-        front = torch.mm(vals, t.frontier_sign)
-        front.mul_(t.frontier_inv_area.index_select(0, cell))
-        out.copy_(front)
+        torch.mul(torch.mm(vals, t.frontier_sign), t.frontier_inv_area.index_select(0, cell),
+                  out=out)
 
     def beacons(self, cell: torch.Tensor, status: torch.Tensor) -> torch.Tensor:
         """``[W*N, 6]``: offset / Rb and a found flag to the nearest healthy, then the nearest

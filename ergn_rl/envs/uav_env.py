@@ -432,8 +432,7 @@ class UAVExplorationEnv(EnvBase):
         e0 = self._s.energy.view(-1)
         h0 = e0 > 0
         # 1. move (a faulty UAV hovers: action 4, never a hit)
-        ca = cell0 * 5 + 4
-        ca -= (4 - action.view(-1)) * h0
+        ca = torch.where(h0, action.view(-1), 4).add_(cell0, alpha=5)
         cell = self._next_cell.index_select(0, ca)
         hit = self._hit.index_select(0, ca)
         # 2. spend
@@ -458,7 +457,7 @@ class UAVExplorationEnv(EnvBase):
         wk.scatter_(1, idx, final)
         if wk is not self._s.map:
             self._s.map.scatter_(1, idx, final.to(torch.int8))
-        share = self._recip.index_select(0, cnt.view(-1).to(torch.int64)) * new.view(-1)
+        share = self._recip.index_select(0, cnt.view(-1).to(torch.int64))  # recip[0] = 0
         if K > 1:
             share = share.view(W * N, K).sum(1)
         coverage = self._s.coverage + first.sum(1, keepdim=True)
@@ -467,14 +466,13 @@ class UAVExplorationEnv(EnvBase):
         if self._tables.frontier:
             self._update_sat(idx, first)
         # 4. rescue: rescuers are the UAVs healthy after spending (pair code bit RESCUER)
-        u = self._tables.u.index_select(0, cell).view(W, N)
         bld = self._builder
         if cfg.rescue_energy > 0:
-            code = bld.pair_codes(u, h1)
+            code = bld.pair_codes(cell, h1)
             rescued = (code.view(W * N, N).amax(1) >= RESCUER) & ~h1
-            energy = e1 + (cfg.rescue_energy - e1) * rescued
+            energy = torch.where(rescued, cfg.rescue_energy, e1)
         else:
-            code = bld.pair_codes(u, None)
+            code = bld.pair_codes(cell, None)
             rescued = torch.zeros_like(h1)
             energy = e1
         status = energy > 0
@@ -509,12 +507,12 @@ class UAVExplorationEnv(EnvBase):
                 return
             if 2 * n < W:
                 sub_idx, sub_first = idx.index_select(0, worlds), first.index_select(0, worlds)
-                rows = (sub_idx + (~sub_first) * (C + 1)).view(-1)
+                rows = torch.add(sub_idx, ~sub_first, alpha=C + 1).view(-1)
                 ac = self._sat_rows.index_select(0, rows).view(n, M, 2 * (L + 1))
                 delta = torch.bmm(ac[:, :, : L + 1].transpose(1, 2), ac[:, :, L + 1:])
                 sat.index_add_(0, worlds, delta, alpha=-1.0)
                 return
-        rows = idx.view(-1) + (~first.view(-1)) * (C + 1)
+        rows = torch.add(idx.view(-1), ~first.view(-1), alpha=C + 1)
         ac = torch.index_select(self._sat_rows, 0, rows, out=self._sat_ac).view(W, M, 2 * (L + 1))
         sat.baddbmm_(ac[:, :, : L + 1].transpose(1, 2), ac[:, :, L + 1:], alpha=-1.0)
 
@@ -522,8 +520,7 @@ class UAVExplorationEnv(EnvBase):
         cell = self._s.cell.view(-1)
         energy = self._s.energy.view(-1)
         status = energy > 0
-        u = self._tables.u.index_select(0, cell).view(self._W, self._N)
-        code = self._builder.pair_codes(u, None)
+        code = self._builder.pair_codes(cell, None)
         return self._observe(cell, energy, status, self._builder.buckets(code, status))
 
     def _observe(self, cell, energy, status, bucket) -> dict:
