@@ -7,6 +7,13 @@ frontier explorer (:mod:`ergn_rl.policies.scripted`), except for a ``uniform`` f
 draws which stay uniformly random. Rescues are rare under random actions (about 1 per episode at
 the paper's scale, against 73 for the frontier explorer), so the guide fills the replay buffer
 with the transitions that teach them; the learned greedy policy never sees the guide at test time.
+
+The explore and uniform draws come first, so the guide decides only for the UAVs that take its
+action (``eps * (1 - uniform)`` of them: 3.5 % at the epsilon floor 0.05), through its optional
+``mask_key`` input (``("agents", "guide_mask")`` for :class:`~ergn_rl.policies.FrontierExplorer`),
+and is not called at all when none does. The random stream is the same as before that change
+(one ``randint`` and two ``rand`` draws of the action's shape per call, in that order), and so
+are the actions.
 """
 
 from __future__ import annotations
@@ -46,10 +53,20 @@ class GuidedEGreedy(TensorDictModuleBase):
         if exploration_type() not in (ExplorationType.RANDOM, None):
             return td
         action = td.get(self.action_key)
-        guided = self.guide(td.select(*self.guide.in_keys).clone(False)).get(self.action_key)
         random = torch.randint(self.n_actions, action.shape, device=action.device)
         explore = torch.rand(action.shape, device=action.device) < self.eps
         use_random = torch.rand(action.shape, device=action.device) < self.uniform
-        choice = torch.where(use_random, random, guided.to(action.dtype))
+        choice = torch.where(use_random, random, action)
+        need = explore & ~use_random
+        if bool(need.any()):
+            choice = torch.where(need, self._guided(td, need).to(action.dtype), choice)
         td.set(self.action_key, torch.where(explore, choice, action))
         return td
+
+    def _guided(self, td: TensorDictBase, need: torch.Tensor) -> torch.Tensor:
+        """The guide's actions; a guide with a ``mask_key`` decides only for ``need``."""
+        sub = td.select(*self.guide.in_keys).clone(False)
+        mask_key = getattr(self.guide, "mask_key", None)
+        if mask_key is not None:
+            sub.set(mask_key, need)
+        return self.guide(sub).get(self.action_key)
