@@ -1,5 +1,6 @@
-"""The scripted policies: the fast frontier explorer takes the reference's decisions, and the
-guided epsilon-greedy asks the guide only for the UAVs that use it."""
+"""The scripted policies: the fast frontier explorer takes the reference's decisions, the guided
+epsilon-greedy asks the guide only for the UAVs that use it, and local_frontier acts only on
+what each UAV can know."""
 
 from __future__ import annotations
 
@@ -14,6 +15,11 @@ from ergn_rl.envs import UAVExplorationEnv
 from ergn_rl.policies import grid
 from ergn_rl.policies.frontier import FrontierExplorer, ReferenceFrontierExplorer
 from ergn_rl.policies.grid import GUIDE_MASK, l1_transform, nearest_distance
+from ergn_rl.policies.local_frontier import CLOCK as LF_CLOCK
+from ergn_rl.policies.local_frontier import MAP as LF_MAP
+from ergn_rl.policies.local_frontier import SEEN as LF_SEEN
+from ergn_rl.policies.local_frontier import LocalFrontierExplorer
+from ergn_rl.policies.scripted import SCRIPTED, make_scripted_policy
 from ergn_rl.training.exploration import GuidedEGreedy
 
 ACTION = ("agents", "action")
@@ -165,3 +171,119 @@ def test_guided_egreedy_skips_the_guide_when_nobody_explores():
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         out = GuidedEGreedy(Forbidden(), eps_init=1.0, uniform=0.0)(td.clone())
         assert out[ACTION].eq(1).all()
+
+
+# --------------------------------------------------------------------------- registry
+
+
+def test_registry_and_factory():
+    assert set(SCRIPTED) == {"random", "frontier", "local_frontier"}
+    env = UAVExplorationEnv(size=7, uavs=3, comm_range=2.5, explore_radius=1)
+    local = make_scripted_policy("local_frontier", env)
+    assert (local.size, local.comm_d2, local.explore_radius) == (7, 6, 1)
+    assert isinstance(make_scripted_policy("frontier"), FrontierExplorer)
+    with pytest.raises(ValueError, match="local_frontier"):
+        make_scripted_policy("nope")
+
+
+# --------------------------------------------------------------------------- local_frontier
+
+
+def local_step(policy, positions, healthy, comm_d2, last=None):
+    """One hand-made step of one world: positions ``[[x, y], ...]``, health flags; carries the
+    memory of ``last`` (the previous output) or starts afresh."""
+    pos, status = torch.tensor([positions]), torch.tensor([healthy])
+    gap = pos[:, :, None] - pos[:, None]
+    adjacency = ((gap * gap).sum(-1) <= comm_d2) & ~torch.eye(len(healthy), dtype=torch.bool)
+    td = state(pos, status, torch.zeros(1, policy.size, policy.size, dtype=torch.bool))
+    td.set(("agents", "adjacency"), adjacency)
+    td.set("is_init", torch.tensor([[last is None]]))
+    if last is not None:
+        td.update(last.select(LF_MAP, LF_SEEN, LF_CLOCK))
+    return policy(td)
+
+
+def test_local_frontier_acts_on_a_cell_only_once_it_is_shared():
+    # comm range 0: UAVs hear each other only on one cell. A (0) at (0, 2), B (1) at (1, 1).
+    # A's nearest cells are (0, 1), (0, 3), (1, 2) (index 1, 3, 7): it heads for (0, 1), and
+    # still does after B explored (0, 1) out of its hearing (the frontier baseline would turn
+    # to (0, 3)); once B stands on A's cell and shares its map, A heads for (0, 3)
+    local = LocalFrontierExplorer(size=5, comm_d2=0)
+    td = local_step(local, [[0, 2], [1, 1]], [True, True], 0)
+    assert td[ACTION][0, 0] == 1  # backward (y - 1), to (0, 1)
+    td = local_step(local, [[0, 2], [0, 1]], [True, True], 0, td)
+    assert td[ACTION][0, 0] == 1  # B explored (0, 1), A cannot know it
+    explored = torch.zeros(1, 5, 5, dtype=torch.bool)
+    explored[0, [0, 1, 0], [2, 1, 1]] = True
+    truth = state(td["agents", "position"], td["agents", "status"], explored)
+    assert actions(FrontierExplorer(), truth)[0, 0] == 0  # with the true map: forward
+    td = local_step(local, [[0, 2], [0, 2]], [True, True], 0, td)
+    assert td[ACTION][0, 0] == 0  # forward (y + 1), to (0, 3)
+
+
+def test_local_frontier_acts_on_a_fault_only_once_it_is_shared():
+    # comm range 1. F (2) is faulty at (4, 0); B (1) met it at (4, 1) and leaves; A (0) at
+    # (2, 0) hears neither. At t = 1 the frontier baseline sends A (gap 2, tie with B, lower
+    # index) to F, but A cannot know of F: it explores (0 -> (1, 0), left). At t = 2 B is next
+    # to A and shares F's record: A is nearer to F than B (2 < 3), claims it and flies right.
+    # At t = 3 A is within range of (4, 0) and does not hear F there (it was rescued and has
+    # left): A forgets the fault and explores again
+    local = LocalFrontierExplorer(size=5, comm_d2=1)
+    td = local_step(local, [[2, 0], [4, 1], [4, 0]], [True, True, False], 1)
+    assert td[ACTION][0].tolist() == [2, 1, 4]  # B turns to F (backward), F hovers
+    td = local_step(local, [[2, 0], [3, 1], [4, 0]], [True, True, False], 1, td)
+    truth = state(td["agents", "position"], td["agents", "status"],
+                  torch.zeros(1, 5, 5, dtype=torch.bool))
+    assert actions(FrontierExplorer(), truth)[0, 0] == 3  # the full view sends A right, to F
+    assert td[ACTION][0].tolist() == [2, 3, 4]  # A explores left, B flies right, to F
+    td = local_step(local, [[2, 0], [2, 1], [4, 0]], [True, True, False], 1, td)
+    assert td[ACTION][0, 0] == 3  # A learnt of F from B and claims it
+    td = local_step(local, [[3, 0], [2, 1], [4, 4]], [True, True, True], 1, td)
+    assert td[ACTION][0, 0] != 3 and bool((td[LF_SEEN][0, 0, 2] % 2 == 1).all())
+
+
+def test_local_frontier_with_one_component_is_the_frontier_baseline():
+    # a comm range spanning the map: the shared map is the true one, and so are the records
+    env = UAVExplorationEnv(size=10, uavs=6, comm_range=20.0, energy_init=(3, 12),
+                            rescue_energy=8, max_steps=50, batch_size=[3], seed=4)
+    local, td = LocalFrontierExplorer.from_env(env), env.reset()
+    for _ in range(50):
+        expected = actions(FrontierExplorer(), td)
+        td = local(td)
+        assert torch.equal(td[ACTION], expected)
+        td = step_mdp(env.step(td))
+
+
+@pytest.mark.parametrize("comm_range", [1.0, 3.0, 5.0])
+def test_local_frontier_window_is_exact_and_memory_resets_at_is_init(comm_range):
+    from ergn_rl.training.builders import make_env
+
+    scenario = dict(size=12, uavs=8, comm_range=comm_range, energy_init=(4, 15),
+                    rescue_energy=8, max_steps=40)
+    env = make_env(scenario, 4, seed=2)
+    local, plain = LocalFrontierExplorer.from_env(env), LocalFrontierExplorer.from_env(env)
+    plain.radius = 0  # the exact search on the shared maps only
+    td = env.reset()
+    for t in range(40):
+        expected = plain(td.clone())[ACTION]
+        td = local(td)
+        assert torch.equal(td[ACTION], expected) and int(td[LF_CLOCK][0]) == t
+        td = step_mdp(env.step(td))
+    assert bool(td[LF_MAP].ne(0).any())
+    fresh = env.reset()
+    stale = fresh.clone().update(td.select(LF_MAP, LF_SEEN, LF_CLOCK))  # is_init is set
+    out, clean = local(stale), local(fresh)
+    assert int(out[LF_CLOCK].max()) == 0 and torch.equal(out[LF_MAP], clean[LF_MAP])
+    assert torch.equal(out[ACTION], clean[ACTION]) and torch.equal(out[LF_SEEN], clean[LF_SEEN])
+
+
+def test_local_frontier_between_random_and_frontier():
+    from ergn_rl.evaluation import evaluate_policy
+    from ergn_rl.policies.scripted import RandomPolicy
+
+    scenario = dict(size=12, uavs=5, max_steps=60)
+    env = UAVExplorationEnv(**scenario)
+    cover = {name: evaluate_policy(policy, scenario, episodes=8, seed=1).coverage_at(60).mean()
+             for name, policy in [("random", RandomPolicy(0)), ("frontier", FrontierExplorer()),
+                                  ("local", LocalFrontierExplorer.from_env(env))]}
+    assert cover["random"] + 10 < cover["local"] <= cover["frontier"] + 5
