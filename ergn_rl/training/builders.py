@@ -5,7 +5,7 @@ so a worker process (``MultiSyncCollector``) or another project can rebuild the 
 |--------------------|------------------|-----------------------------------------------------|
 | make_exploration   | ``explore``        | ``EGreedyModule`` or the guided one, after the actor  |
 | epsilon_at         | ``explore, loop``  | epsilon for a frame count                           |
-| make_loss          | ``td``             | ``DQNLoss`` on the agents' keys + its target updater  |
+| make_loss          | ``td``             | fused ``DQNLoss`` on the agents' keys + target updater |
 | make_postproc      | ``reward, env``    | per-agent done flags, then the shaped TD reward     |
 | make_collector     | ``collector``      | ``Collector`` / ``MultiSyncCollector`` / Ray          |
 """
@@ -18,7 +18,7 @@ from omegaconf import DictConfig
 from tensordict.nn import TensorDictSequential
 from torchrl.collectors import Collector, MultiSyncCollector
 from torchrl.modules import EGreedyModule
-from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
+from torchrl.objectives import HardUpdate
 
 from ergn_rl.envs import make_env, scenario_fields, validate_config
 from ergn_rl.envs.keys import (
@@ -32,6 +32,7 @@ from ergn_rl.envs.keys import (
 from ergn_rl.policies.scripted import FrontierExplorer
 from ergn_rl.training.agent_done import AgentDone, Postproc
 from ergn_rl.training.exploration import GuidedEGreedy
+from ergn_rl.training.fused_loss import ForeachSoftUpdate, FusedDQNLoss
 from ergn_rl.training.n_step import STEPS_KEY
 from ergn_rl.training.reward import TrainingReward
 
@@ -62,17 +63,19 @@ def epsilon_at(frames: int, explore: DictConfig, init_random_frames: int) -> flo
     return float(explore.eps_init + (explore.eps_end - explore.eps_init) * progress)
 
 
-def make_loss(actor, td: DictConfig) -> tuple[DQNLoss, SoftUpdate | HardUpdate]:
-    """``DQNLoss`` wired to the agents' keys, plus its target-network updater."""
-    loss = DQNLoss(actor, loss_function=td.loss, delay_value=True,
-                   double_dqn=bool(td.double_dqn), action_space="categorical")
+def make_loss(actor, td: DictConfig) -> tuple[FusedDQNLoss, ForeachSoftUpdate | HardUpdate]:
+    """TorchRL's ``DQNLoss`` (as :class:`FusedDQNLoss`: the same losses and gradients, bit for
+    bit, with the duplicated work of an update taken out) wired to the agents' keys, plus its
+    target-network updater."""
+    loss = FusedDQNLoss(actor, loss_function=td.loss, delay_value=True,
+                        double_dqn=bool(td.double_dqn), action_space="categorical")
     loss.set_keys(action=ACTION, action_value=ACTION_VALUE, value=CHOSEN_ACTION_VALUE,
                   reward=TRAIN_REWARD, done=AGENT_DONE, terminated=AGENT_TERMINATED)
     loss.make_value_estimator(gamma=float(td.gamma))
     if int(td.n_step) > 1:  # the TD target discounts by gamma ** m per transition
         loss.value_estimator.set_keys(steps_to_next_obs=STEPS_KEY)
     if td.target_update == "soft":
-        updater = SoftUpdate(loss, tau=float(td.tau))
+        updater = ForeachSoftUpdate(loss, tau=float(td.tau))
     else:
         updater = HardUpdate(loss, value_network_update_interval=int(td.hard_update_interval))
     return loss, updater
