@@ -146,8 +146,8 @@ def observe(seen, labels, clock, pos, healthy, comm_d2: int, size: int):
     cell = pos[..., 0] * size + pos[..., 1]  # [W, N]
     same = labels[:, :, None] == labels[:, None, :]
     seen = torch.where(same, record(clock[:, None], cell, healthy, cells)[:, None, :], seen)
-    w, i, j = ((seen >= 0) & (seen % 2 == 0) & ~same).nonzero(as_tuple=True)  # stale faults
-    at = seen[w, i, j] // 2 % cells
+    w, i, j = (((seen & 1) == 0) & ~same).nonzero(as_tuple=True)  # stale faults (-1 is odd)
+    at = (seen[w, i, j] >> 1) % cells
     gap = torch.stack([at // size, at % size], -1) - pos[w, i]
     gone = (gap * gap).sum(-1) <= comm_d2
     w, i, j, at = w[gone], i[gone], j[gone], at[gone]

@@ -72,7 +72,7 @@ def rescue_claims(pos, healthy, seen, labels, size: int):
     component (``labels`` ``[W, N]``) as the frontier rule does within a world
     -> ``(target [W, N, 2], has_claim [W, N])``."""
     w, n = healthy.shape
-    faulty = (seen >= 0) & (seen % 2 == 0) & healthy[:, :, None]  # [W, N(i), N(f)]
+    faulty = ((seen & 1) == 0) & healthy[:, :, None]  # [W, N(i), N(f)]; unknown (-1) is odd
     flag = faulty.any(1)
     count = flag.sum(1)
     most = int(count.max())
@@ -82,7 +82,7 @@ def rescue_claims(pos, healthy, seen, labels, size: int):
     known = known.expand(w, n, most)
     valid = torch.arange(most, device=pos.device) < count[:, None]
     valid = torch.gather(faulty, 2, known) & valid[:, None]
-    spot = cell_xy(torch.gather(seen, 2, known) // 2 % (size * size), size)  # [W, N, F, 2]
+    spot = cell_xy((torch.gather(seen, 2, known) >> 1) % (size * size), size)  # [W, N, F, 2]
     victim, has_claim = claim((pos[:, :, None] - spot).abs().sum(-1), valid, labels)
     target = torch.gather(spot, 2, victim[:, :, None, None].expand(-1, -1, 1, 2)).squeeze(2)
     return target, has_claim
@@ -204,9 +204,11 @@ class LocalFrontierExplorer(TensorDictModuleBase):
             init = td.get(IS_INIT, None)
             fresh = torch.zeros_like(clock, dtype=torch.bool) if init is None else \
                 init.reshape(worlds).to(device)
-        maps = torch.where(fresh[:, None, None, None], 0, maps)
-        seen = torch.where(fresh[:, None, None], -1, seen)
-        return maps, seen, torch.where(fresh, 0, clock)
+        if bool(fresh.any()):
+            maps = torch.where(fresh[:, None, None, None], 0, maps)
+            seen = torch.where(fresh[:, None, None], -1, seen)
+            clock = torch.where(fresh, 0, clock)
+        return maps, seen, clock
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:
         batch, (pos, healthy, adjacency) = flat_entries(td, POSITION, STATUS, ADJACENCY)
