@@ -13,9 +13,12 @@ Per UAV ``i`` (``W`` worlds flattened, ``N`` UAVs, ``L`` map size, ``M = ceil(L 
 Sharing is by connected component of ``("agents", "adjacency")`` (faulty UAVs included, as
 the environment's adjacency includes them): every step, the maps of a component are OR-ed and
 its records merged (the freshest record of each UAV wins), so information crosses any number of
-hops within a step. A step moves a UAV by one cell while a radio relay over a few hops takes
-milliseconds, and a one-hop rule would make what a UAV knows depend on the UAVs' index order
-within a step; component sharing is order-free and an upper bound on one-hop sharing.
+hops within a step. Why not one hop per step: a step moves a UAV by one cell, while relaying a
+message over a few radio hops takes milliseconds; and with the whole component sharing, all its
+members know the same, so their Voronoi split and rescue claims agree (one-hop sharing would let
+two members of a component chase the same cell or faulty UAV on different knowledge). It is an
+upper bound of what one-hop sharing reaches, and still far from the full view (see the
+``local_frontier`` and ``frontier`` rows of ``docs/benchmarks.md``).
 """
 
 from __future__ import annotations
