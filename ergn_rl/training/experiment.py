@@ -52,9 +52,12 @@ class Experiment:
         self.device = resolve_device(cfg.device)
         if cfg.threads:
             torch.set_num_threads(int(cfg.threads))
-        torch.manual_seed(int(cfg.seed))
         self.scenario = scenario_fields(cfg.env)
-        self._build_learner()
+        # the probe draws its seed from torch's generator: before the seed is set, so that the
+        # network's initial weights depend on cfg.seed alone
+        probe = UAVExplorationEnv(**self.scenario, batch_size=[1], device=self.device)
+        torch.manual_seed(int(cfg.seed))
+        self._build_learner(probe)
         self.counters, self.prior_seconds = Counters(), 0.0
         if ckpt is not None:
             self.counters, self.prior_seconds = restore(ckpt, self.value_net, self.loss_module,
@@ -67,9 +70,8 @@ class Experiment:
         self.last_loss, self.row = float("nan"), {}
 
     # --- build ----------------------------------------------------------------------------
-    def _build_learner(self) -> None:
+    def _build_learner(self, probe: UAVExplorationEnv) -> None:
         cfg, device = self.cfg, self.device
-        probe = UAVExplorationEnv(**self.scenario, batch_size=[1], device=device)
         self.value_net = make_value_net_from_cfg(cfg.algo, probe.obs_dim, device)
         self.primers = tuple(value_net_primers(self.value_net, probe.n_agents))
         action_spec = probe.full_action_spec_unbatched.to(device)
