@@ -27,7 +27,7 @@ from ergn_rl.evaluation.plots import (
 )
 from ergn_rl.evaluation.stats import mean_ci
 
-ORDER = ("random", "dqn", "dgn", "ergn", "ergn_lstm", "frontier")
+ORDER = ("random", "dqn", "dgn", "ergn", "ergn_lstm", "local_frontier", "frontier")
 PAPER = {"dqn": ("~300", "<10", "~-100"), "dgn": ("~500", "10-50", "~-60"),
          "ergn": ("~550", "10-50", "~-50"), "ergn_lstm": ("~600", ">50", "~-40")}
 COLUMNS = (("coverage_final", "cells @ last step"), ("coverage_100", "cells @ 100"),

@@ -63,11 +63,12 @@ $PY -m ergn_rl.report "$SWEEP" --out docs/results --inject docs/results.md --inj
 rm -rf docs/results/runs docs/results/evaluations
 for run in "$SWEEP"/*_s*/; do
   name=$(basename "$run"); dst=docs/results/runs/$name; mkdir -p "$dst"
-  cp "$run/metrics.csv" "$run/config.yaml" "$run/summary.json" "$dst/"
+  cp "$run/metrics.csv" "$run/config.yaml" "$run/selection.csv" "$dst/"
   cp "$run/evaluation/summary.json" "$dst/evaluation_summary.json"
   cp "$run/evaluation/coverage_curve.csv" "$dst/evaluation_coverage_curve.csv"
-  cp "$run/evaluation_final/summary.json" "$dst/evaluation_final_summary.json"
-  cp "$run/selection.csv" "$dst/"
+  [ -f "$run/summary.json" ] && cp "$run/summary.json" "$dst/"
+  [ -f "$run/evaluation_final/summary.json" ] && \
+    cp "$run/evaluation_final/summary.json" "$dst/evaluation_final_summary.json"
   $PY -m ergn_rl.policies.checkpoint slim "$run/checkpoints/best.pt" "$dst/policy.pt"
 done
 for g in "$SWEEP"/baselines/* "$SWEEP"/generalisation/*; do

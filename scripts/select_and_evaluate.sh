@@ -6,10 +6,17 @@
 set -euo pipefail
 PY=${PY:-.venv/bin/python}
 run=${1%/}
+# (a run kept as its selected policy only, checkpoints/best.pt and selection.csv, is evaluated
+#  as it is: there is nothing to select from and no last checkpoint)
 if [ -n "${REUSE_EVAL:-}" ] && [ -f "$run/evaluation/summary.json" ] \
-    && [ -f "$run/evaluation_final/summary.json" ]; then exit 0; fi
-OMP_NUM_THREADS=1 $PY -m ergn_rl.select "$run" --episodes 20
+    && { [ -f "$run/evaluation_final/summary.json" ] || [ ! -f "$run/checkpoints/last.pt" ]; }
+then exit 0; fi
+if [ -f "$run/checkpoints/last.pt" ]; then
+  OMP_NUM_THREADS=1 $PY -m ergn_rl.select "$run" --episodes 20
+fi
 OMP_NUM_THREADS=1 $PY -m ergn_rl.evaluate checkpoint="$run/checkpoints/best.pt" episodes=100 \
   gif_every=4 out_dir="$run/evaluation" hydra.run.dir="$run/evaluation"
-OMP_NUM_THREADS=1 $PY -m ergn_rl.evaluate checkpoint="$run/checkpoints/last.pt" episodes=100 \
-  gif=false out_dir="$run/evaluation_final" hydra.run.dir="$run/evaluation_final"
+if [ -f "$run/checkpoints/last.pt" ]; then
+  OMP_NUM_THREADS=1 $PY -m ergn_rl.evaluate checkpoint="$run/checkpoints/last.pt" episodes=100 \
+    gif=false out_dir="$run/evaluation_final" hydra.run.dir="$run/evaluation_final"
+fi

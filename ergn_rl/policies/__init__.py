@@ -1,5 +1,6 @@
 """Policies: the four learned variants (``dqn``, ``dgn``, ``ergn``, ``ergn_lstm``), the scripted
-baselines, and checkpoints (save, load, upgrade) with the one policy loader.
+baselines (``random``, the decentralised ``local_frontier``, the centralised ``frontier``), and
+checkpoints (save, load, upgrade) with the one policy loader.
 
 This package imports neither ``ergn_rl.training`` nor ``ergn_rl.evaluation``.
 """
@@ -18,8 +19,16 @@ from ergn_rl.policies.factory import (
     make_value_network,
     value_net_primers,
 )
+from ergn_rl.policies.grid import GUIDE_MASK
 from ergn_rl.policies.loader import load_policy, make_value_net_from_cfg, policy_from_checkpoint
-from ergn_rl.policies.scripted import FrontierExplorer, RandomPolicy, make_scripted_policy
+from ergn_rl.policies.scripted import (
+    SCRIPTED,
+    FrontierExplorer,
+    LocalFrontierExplorer,
+    RandomPolicy,
+    ReferenceFrontierExplorer,
+    make_scripted_policy,
+)
 
 __all__ = [
     "CheckpointError",
@@ -27,7 +36,11 @@ __all__ = [
     "NUM_ACTIONS",
     "VARIANTS",
     "FrontierExplorer",
+    "GUIDE_MASK",
+    "LocalFrontierExplorer",
     "RandomPolicy",
+    "ReferenceFrontierExplorer",
+    "SCRIPTED",
     "load_checkpoint",
     "load_policy",
     "make_qvalue_actor",
