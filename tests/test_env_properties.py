@@ -480,3 +480,43 @@ def test_pair_codes_equal_the_table_lookup_written_out(cfg, data):
         want[:, range(n), range(n)] = t.not_neighbour
         got = env._builder.pair_codes(cell, who).view(batch, n, n)
         assert torch.equal(got, want)
+
+
+def beacons_from_distances(pos: torch.Tensor, status: torch.Tensor, radius: int) -> torch.Tensor:
+    """The beacons computed from the float distance matrix, as the environment first did
+    (``[B, N, 2]`` positions, ``[B, N]`` statuses -> ``[B * N, 6]``)."""
+    b, n = status.shape
+    x, y = pos[..., 0].float(), pos[..., 1].float()
+    dx = x.unsqueeze(1) - x.unsqueeze(2)  # [B, N(i), N(j)]: j minus i
+    dy = y.unsqueeze(1) - y.unsqueeze(2)
+    d2 = dx * dx + dy * dy
+    d2.diagonal(dim1=1, dim2=2).fill_(float("inf"))
+    d2 = torch.where(d2 <= radius ** 2, d2, float("inf"))
+    healthy = status.view(b, 1, n)
+    inf = d2.new_tensor(float("inf"))
+    key = torch.stack([torch.where(healthy, d2, inf), torch.where(healthy, inf, d2)], 2)
+    best, j = key.min(-1)
+    off = torch.stack([torch.gather(dx, 2, j), torch.gather(dy, 2, j)], -1)
+    found = (best <= radius ** 2).unsqueeze(-1)
+    return torch.cat([off.mul_(1.0 / radius) * found, found.float()], -1).view(b * n, 6)
+
+
+@SETTINGS
+@given(cfg=configs(), radius=st.integers(1, 12), data=st.data())
+def test_beacons_are_bit_identical_to_the_distance_matrix_computation(cfg, radius, data):
+    """The beacons from the pair keys (nearest = minimum of ``d2 << shift | j``) equal, bit for
+    bit (signed zeros included), the float distance-matrix computation, on random states."""
+    batch = 3
+    cfg = {**cfg, "beacon_radius": radius}
+    env = UAVExplorationEnv(**cfg, batch_size=[batch], seed=0)
+    pos, energy = given_state(cfg, batch, data.draw)
+    td = env.reset(TensorDict({"agents": {"position": pos, "energy": energy}}, [batch]),
+                   set_state=True)
+    a, b = env.observation_layout[-1][1:]
+    n = batch * cfg["uavs"]
+    for _ in range(3):
+        want = beacons_from_distances(td["agents", "position"], td["agents", "status"], radius)
+        got = td["agents", "observation"].reshape(-1, env.obs_dim)[:, a:b]
+        assert torch.equal(got.view(torch.int32), want.view(torch.int32))
+        act = torch.tensor(data.draw(st.lists(st.integers(0, 4), min_size=n, max_size=n)))
+        td = env.step_mdp(env.step(td.set(("agents", "action"), act.view(batch, -1))))

@@ -164,6 +164,31 @@ def pair_code_table(size: int, comm_d2: int, rescue_d2: int, near_offsets: bool)
     return torch.cat([direction + RESCUER * near, direction]).to(torch.uint8)
 
 
+def beacon_tables(size: int, n_uavs: int, radius: int):
+    """Lookup tables of the beacons, indexed like :func:`pair_code_table` (both halves alike).
+
+    Returns ``key`` ``[2 * (2L-1)^2]`` (int32, or int64 when needed): ``d2 << shift`` for a
+    relative position at squared distance ``d2 <= radius**2``, else ``none`` (above every such
+    key), with ``2**shift >= N``: ``key | j`` orders the UAVs j by distance, then index, and its
+    low ``shift`` bits give j back (0 when nothing is in reach). ``values`` ``[4 * (2L-1)^2, 3]``
+    float32: ``(dx / radius, dy / radius, 1)`` for a UAV in reach, then the same multiplied by 0
+    (the found flag) for the other half, indexed ``+ 2 * (2L-1)^2``.
+    """
+    span = 2 * size - 1
+    rx = torch.arange(span).repeat_interleave(span) - (size - 1)
+    ry = torch.arange(span).repeat(span) - (size - 1)
+    d2 = rx * rx + ry * ry
+    reach = min(radius * radius, 2 * (size - 1) ** 2)  # no squared distance on the map is larger
+    shift = max(1, (n_uavs - 1).bit_length())
+    none = (reach + 1) << shift
+    dtype = torch.int32 if none < 2**31 else torch.int64
+    key = torch.where(d2 <= reach, d2 << shift, none).to(dtype)
+    offset = torch.stack([rx, ry], 1).to(torch.float32).mul(1.0 / radius)
+    found = torch.cat([offset, torch.ones(span * span, 1)], 1)
+    values = torch.cat([found, found, found * False, found * False])
+    return torch.cat([key, key]), values, none, shift
+
+
 class ObservationTables:
     """Lookup tables of the observation, built once per configuration, on ``device``.
 
@@ -205,9 +230,11 @@ class ObservationTables:
         self.pair_keys = keys.to(torch.int32).to(device)  # [C, 3]
         self.pair_code = pair_code_table(size, cfg.comm_d2, cfg.rescue_d2,
                                          cfg.near_offsets).to(device)
-        self.xy_float = torch.stack([xs, ys], 1).to(torch.float32).to(device)  # [C, 2] (x, y)
-        self.beacon_radius = cfg.beacon_radius
-        self.beacon_d2 = cfg.beacon_radius ** 2
+        if cfg.beacon_radius > 0:
+            key, values, none, shift = beacon_tables(size, cfg.uavs, cfg.beacon_radius)
+            self.beacon_key, self.beacon_values = key.to(device), values.to(device)
+            self.beacon_j_mask = (1 << shift) - 1
+            self.beacon_none = none
 
 
 class ObservationBuilder:
@@ -230,6 +257,8 @@ class ObservationBuilder:
         self.code8 = torch.empty(m * n, dtype=torch.uint8, device=device)
         self.code = torch.empty(m, n, dtype=i64, device=device)
         self.ones = torch.full((m, n), 1.0 / n, dtype=torch.float32, device=device)
+        if self.b0 is not None:
+            self.j_index = torch.arange(n, dtype=t.beacon_key.dtype, device=device)
         self.sat_w = t.sat_stride
 
     def pair_codes(self, cell: torch.Tensor, rescuer: torch.Tensor | None) -> torch.Tensor:
@@ -292,7 +321,7 @@ class ObservationBuilder:
         if self.f0 is not None:
             self._frontier(obs[:, self.f0: self.f0 + 4], cell, sat)
         if self.b0 is not None:
-            obs[:, self.b0:].copy_(self.beacons(cell, status))
+            self._beacons(obs[:, self.b0:], status)
         return obs
 
     def _frontier(self, out: torch.Tensor, cell: torch.Tensor, sat: torch.Tensor) -> None:
@@ -307,23 +336,25 @@ class ObservationBuilder:
         torch.mul(torch.mm(vals, t.frontier_sign), t.frontier_inv_area.index_select(0, cell),
                   out=out)
 
-    def beacons(self, cell: torch.Tensor, status: torch.Tensor) -> torch.Tensor:
-        """``[W*N, 6]``: offset / Rb and a found flag to the nearest healthy, then the nearest
-        faulty, other UAV within ``beacon_radius`` (zeros when there is none). Float32
-        throughout (squared distances of cells are exact integers in float32)."""
+    def _beacons(self, out: torch.Tensor, status: torch.Tensor) -> None:
+        """Write the beacons into ``out`` ``[W*N, 6]``: offset / Rb and a found flag to the
+        nearest healthy, then the nearest faulty, other UAV within ``beacon_radius`` (zeros when
+        there is none; ties: the lower index).
+
+        Reads the relative-position keys ``self.rel`` of the last :meth:`pair_codes` call, which
+        must have been for the same cells. Per pair ``key = d2 << shift | j`` (see
+        :func:`beacon_tables`; ``none`` out of reach and for oneself): the minimum over the j of
+        one status is the nearest UAV of that status, ``j`` its low bits.
+        """
         t, W, N = self.t, self.W, self.N
-        xy = t.xy_float.index_select(0, cell).view(W, N, 2)
-        x, y = xy[..., 0], xy[..., 1]
-        dx = x.unsqueeze(1) - x.unsqueeze(2)  # [W, N(i), N(j)]: j minus i
-        dy = y.unsqueeze(1) - y.unsqueeze(2)
-        d2 = dx * dx + dy * dy
-        d2.diagonal(dim1=1, dim2=2).fill_(float("inf"))  # never oneself
-        d2 = torch.where(d2 <= t.beacon_d2, d2, float("inf"))
-        healthy = status.view(W, 1, N)
-        inf = d2.new_tensor(float("inf"))
-        key = torch.stack([torch.where(healthy, d2, inf), torch.where(healthy, inf, d2)], 2)
-        best, j = key.min(-1)  # [W, N, 2]: the first minimum, so ties go to the lower index
-        off = torch.stack([torch.gather(dx, 2, j), torch.gather(dy, 2, j)], -1)  # [W, N, 2, 2]
-        found = (best <= t.beacon_d2).unsqueeze(-1)
-        out = torch.cat([off.mul_(1.0 / t.beacon_radius) * found, found.float()], -1)
-        return out.view(W * N, 6)
+        key = t.beacon_key.index_select(0, self.rel.view(-1)).view(W, N, N).add_(self.j_index)
+        key.diagonal(dim1=1, dim2=2).fill_(t.beacon_none)
+        slot = (~status).to(torch.int64).view(W, 1, N).expand(W, N, N)  # j: 0 healthy, 1 faulty
+        best = torch.full((W, N, 2), t.beacon_none, dtype=key.dtype, device=key.device)
+        best.scatter_reduce_(2, slot, key, reduce="amin")  # [W, N(i), (healthy, faulty)]
+        lost = best >= t.beacon_none
+        j = best.bitwise_and_(t.beacon_j_mask).to(torch.int64)  # 0 when nothing is in reach
+        rel = torch.gather(self.rel, 2, j).view(W * N, 2)
+        row = torch.add(rel, lost.view(W * N, 2), alpha=2 * t.rel_span)
+        values = t.beacon_values.index_select(0, row.view(-1)).view(W * N, 2, 3)
+        out.view(W * N, 2, 3).copy_(values)
