@@ -3,9 +3,10 @@
     .venv/bin/python benchmarks/train_throughput.py [--frames 24000] [--threads 2] [algo ...]
 
 Runs ``ergn_rl.training.loop.train`` in-process for each variant with the default config except
-``train.total_frames`` (and no end-of-training evaluation), then measures the steady state, i.e.
-the rows of ``metrics.csv`` after the replay warm-up (``train.init_random_frames``), and
+``loop.total_frames`` (and no end-of-training evaluation), then measures the steady state, i.e.
+the rows of ``metrics.csv`` after the replay warm-up (``loop.init_random_frames``), and
 extrapolates to the paper's 800,000 world-steps (4,000 episodes of 200 steps).
+``benchmarks/train_compare.py`` compares two revisions side by side.
 """
 
 from __future__ import annotations
@@ -17,31 +18,33 @@ from pathlib import Path
 
 import torch
 
-from ergn_rl.training.config import compose_config as compose
+from ergn_rl.config import compose_config as compose
 from ergn_rl.training.loop import train
 
 PAPER_FRAMES = 800_000
 
 
-def measure(algo: str, frames: int, extra: list[str]) -> dict:
-    with tempfile.TemporaryDirectory() as tmp:
-        cfg = compose([f"algo={algo}", f"train.total_frames={frames}", "eval.episodes=0",
-                       "logger=none", "train.checkpoint_every=0", "train.progress=off", *extra])
-        train(cfg, tmp)
-        with open(Path(tmp) / "metrics.csv") as fh:
-            rows = list(csv.DictReader(fh))
+def steady_state(rows: list[dict]) -> dict:
+    """World-steps/s and the loop's time shares over the ``metrics.csv`` rows after learning
+    starts."""
     warm = next(r for r in rows if int(r["updates"]) > 0)
     last = rows[-1]
-    d_frames = int(last["frames"]) - int(warm["frames"])
-    d_collect = float(last["collect_s"]) - float(warm["collect_s"])
-    d_update = float(last["update_s"]) - float(warm["update_s"])
-    d_total = float(last["elapsed_s"]) - float(warm["elapsed_s"])
-    per_frame = d_total / d_frames
-    return {"algo": algo, "fps": d_frames / d_total,
-            "collect_fps": d_frames / d_collect, "collect_share": d_collect / d_total,
-            "update_share": d_update / d_total,
-            "other_share": max(0.0, 1 - (d_collect + d_update) / d_total),
-            "paper_minutes": PAPER_FRAMES * per_frame / 60}
+    frames = int(last["frames"]) - int(warm["frames"])
+    total = float(last["elapsed_s"]) - float(warm["elapsed_s"])
+    collect = float(last["collect_s"]) - float(warm["collect_s"])
+    update = float(last["update_s"]) - float(warm["update_s"])
+    return {"fps": frames / total, "collect_fps": frames / collect, "collect": collect / total,
+            "update": update / total, "other": max(0.0, 1 - (collect + update) / total),
+            "paper_minutes": PAPER_FRAMES * total / frames / 60}
+
+
+def measure(algo: str, frames: int, extra: list[str]) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = compose([f"algo={algo}", f"loop.total_frames={frames}", "eval.episodes=0",
+                       "logger=none", "loop.checkpoint_every=0", "loop.progress=off", *extra])
+        train(cfg, tmp)
+        with open(Path(tmp) / "metrics.csv") as fh:
+            return {"algo": algo, **steady_state(list(csv.DictReader(fh)))}
 
 
 def main() -> None:
@@ -51,7 +54,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=24_000)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--override", action="append", default=[],
-                        help="extra Hydra overrides, e.g. --override train.batch_size=64")
+                        help="extra Hydra overrides, e.g. --override replay.batch_size=64")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     print(f"torch {torch.__version__}, {args.threads} threads, {args.frames} frames per variant, "
@@ -62,8 +65,8 @@ def main() -> None:
     for algo in args.algos:
         r = measure(algo, args.frames, [f"threads={args.threads}", *args.override])
         print(f"| {r['algo']} | {r['fps']:.0f} | {r['collect_fps']:.0f} | "
-              f"{100 * r['collect_share']:.0f}% | {100 * r['update_share']:.0f}% | "
-              f"{100 * r['other_share']:.0f}% | {r['paper_minutes']:.1f} |", flush=True)
+              f"{100 * r['collect']:.0f}% | {100 * r['update']:.0f}% | "
+              f"{100 * r['other']:.0f}% | {r['paper_minutes']:.1f} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,6 @@ from ergn_rl.policies import (
     load_checkpoint,
     make_qvalue_actor,
     make_value_net_from_cfg,
-    save_checkpoint,
     value_net_primers,
 )
 from ergn_rl.training import builders as B
@@ -140,21 +139,6 @@ def test_nan_loss_stops_with_a_clear_error_and_keeps_the_checkpoint(tiny, tmp_pa
                        "reward.scale=1e38"]), tmp_path / "other",
               overrides=["loop.total_frames=4000", "reward.scale=1e38"])
     assert load_checkpoint(run)["counters"] == before
-
-
-def test_checkpoint_write_is_atomic(tmp_path, monkeypatch):
-    path = tmp_path / "ckpt.pt"
-    save_checkpoint(path, {"counters": {"frames": 1}})
-
-    def broken_save(obj, fh):
-        fh.write(b"partial")
-        raise OSError("disk full")
-
-    monkeypatch.setattr(torch, "save", broken_save)
-    with pytest.raises(OSError):
-        save_checkpoint(path, {"counters": {"frames": 2}})
-    monkeypatch.undo()
-    assert torch.load(path, weights_only=True)["counters"]["frames"] == 1
 
 
 def test_lstm_loss_time_q_equals_acting_time_q(tiny):

@@ -1,0 +1,83 @@
+"""Training world-steps/s, its split into collection and updates, and peak memory, for today's
+code against another revision, side by side in one run (the machine is shared and noisy: read
+the ratios).
+
+    .venv/bin/python benchmarks/train_compare.py --baseline f44ce16              # N = 10 and 100
+    .venv/bin/python benchmarks/train_compare.py --baseline f44ce16 --rounds 2 --only paper
+
+The baseline is checked out as a git worktree under ``/tmp`` and imported from there (the same
+venv); each measurement is ``python -m ergn_rl.train`` in a subprocess (one thread), so both
+revisions pay the same start-up, and the rows alternate old / new. Steady state: the rows of
+``metrics.csv`` after learning starts. Peak memory: the subprocess's own maximum resident set.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from train_throughput import steady_state  # noqa: E402 - the sibling script
+
+ROOT = Path(__file__).resolve().parents[1]
+SETTINGS = {  # name -> (scenario overrides, world-steps)
+    "paper": (["algo=ergn_lstm"], 24_000),
+    "n100_l64": (["algo=ergn_lstm", "env.uavs=100", "env.size=64"], 16_000),
+}
+# the same settings in each revision's field names (before and after the grouped config)
+OLD = ["train.total_frames={f}", "train.checkpoint_every=0", "train.progress=lines"]
+NEW = ["loop.total_frames={f}", "loop.checkpoint_every=0", "loop.progress=lines"]
+RUNNER = ("import resource, runpy, sys; sys.argv = ['ergn_rl.train'] + sys.argv[1:]\n"
+          "try:\n    runpy.run_module('ergn_rl.train', run_name='__main__')\n"
+          "finally:\n    print('MAXRSS_KB', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)")
+
+
+def worktree(rev: str) -> Path:
+    path = Path(tempfile.gettempdir()) / f"ergn_rl_{rev}"
+    if not path.exists():
+        subprocess.run(["git", "worktree", "add", "-f", "--detach", str(path), rev], cwd=ROOT,
+                       check=True, capture_output=True)
+    return path
+
+
+def measure(tree: Path, fields: list[str], overrides: list[str], frames: int) -> dict:
+    with tempfile.TemporaryDirectory() as run:
+        args = [*overrides, *(f.format(f=frames) for f in fields), "eval.episodes=0",
+                "logger=none", "threads=1", f"hydra.run.dir={run}"]
+        proc = subprocess.run([sys.executable, "-c", RUNNER, *args], cwd=tree, text=True,
+                              capture_output=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+        if proc.returncode:
+            raise RuntimeError(proc.stderr[-2000:])
+        rss = int(proc.stdout.split("MAXRSS_KB")[-1].split()[0]) / 1e6
+        with open(Path(run) / "metrics.csv") as fh:
+            rows = list(csv.DictReader(fh))
+    return {**steady_state(rows), "rss_gb": rss}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--baseline", required=True, help="git revision to compare against")
+    parser.add_argument("--rounds", type=int, default=1)
+    parser.add_argument("--only", choices=sorted(SETTINGS))
+    args = parser.parse_args()
+    trees = {"before": (worktree(args.baseline), OLD), "after": (ROOT, NEW)}
+    print(f"baseline {args.baseline}; steady-state world-steps/s, share of the loop's time, "
+          "peak resident memory")
+    print("| setting | code | round | world-steps/s | collection | updates | peak RSS |")
+    print("|---|---|---:|---:|---:|---:|---:|")
+    for name, (overrides, frames) in SETTINGS.items():
+        if args.only and name != args.only:
+            continue
+        for r in range(args.rounds):
+            for label, (tree, fields) in trees.items():
+                m = measure(tree, fields, overrides, frames)
+                print(f"| {name} | {label} | {r + 1} | {m['fps']:.0f} | {100 * m['collect']:.0f}%"
+                      f" | {100 * m['update']:.0f}% | {m['rss_gb']:.2f} GB |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
