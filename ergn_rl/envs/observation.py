@@ -219,22 +219,26 @@ class ObservationTables:
             self.frontier_corners = corners.to(device)  # [C, 12]
             self.frontier_sign = sign.to(device)  # [12, 4]
             self.frontier_inv_area = inv_area.to(device)  # [C, 4]
-        # pair codes (pair_code_table): u[c] is the cell's key, rel = u_j - u_i + rel_const
-        # (+ rel_span when j cannot rescue); pair_keys[c] = (u, u + rel_const, u + rel_const +
-        # rel_span), so that one lookup per UAV gives its key as i and both keys as j
-        span = 2 * size - 1
-        self.rel_span = span * span
-        self.rel_const = (size - 1) * span + (size - 1)
-        u = xs * span + ys
-        keys = torch.stack([u, u + self.rel_const, u + self.rel_const + self.rel_span], 1)
-        self.pair_keys = keys.to(torch.int32).to(device)  # [C, 3]
-        self.pair_code = pair_code_table(size, cfg.comm_d2, cfg.rescue_d2,
-                                         cfg.near_offsets).to(device)
+        self._pair_tables(cfg, xs, ys, device)
         if cfg.beacon_radius > 0:
             key, values, none, shift = beacon_tables(size, cfg.uavs, cfg.beacon_radius)
             self.beacon_key, self.beacon_values = key.to(device), values.to(device)
             self.beacon_j_mask = (1 << shift) - 1
             self.beacon_none = none
+
+    def _pair_tables(self, cfg: EnvConfig, xs, ys, device) -> None:
+        """The pair codes (:func:`pair_code_table`) are read at ``rel = u_j - u_i + rel_const``
+        (``+ rel_span`` when j cannot rescue), ``u = x * (2L-1) + y``. ``pair_keys[c]`` is
+        ``(u, u + rel_const, u + rel_const + rel_span)`` ``[C, 3]`` int32: one lookup per UAV
+        gives its key as i and both of its keys as j."""
+        span = 2 * cfg.size - 1
+        self.rel_span = span * span
+        self.rel_const = (cfg.size - 1) * span + (cfg.size - 1)
+        u = xs * span + ys
+        keys = torch.stack([u, u + self.rel_const, u + self.rel_const + self.rel_span], 1)
+        self.pair_keys = keys.to(torch.int32).to(device)
+        self.pair_code = pair_code_table(cfg.size, cfg.comm_d2, cfg.rescue_d2,
+                                         cfg.near_offsets).to(device)
 
 
 class ObservationBuilder:
