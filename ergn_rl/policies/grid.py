@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import torch
 
-POSITION, STATUS, ACTION = ("agents", "position"), ("agents", "status"), ("agents", "action")
-ADJACENCY = ("agents", "adjacency")
+from ergn_rl.envs.keys import ACTION, ADJACENCY, GROUP, POSITION, STATUS, Action
+
 #: optional bool ``[*B, N]``: the UAVs whose guided action is needed (the others get HOVER)
-GUIDE_MASK = ("agents", "guide_mask")
-FORWARD, BACKWARD, LEFT, RIGHT, HOVER = range(5)  # SCENARIO.md's action order
+GUIDE_MASK = (GROUP, "guide_mask")
+FORWARD, BACKWARD, LEFT, RIGHT, HOVER = (int(a) for a in Action)  # the environment's order
+__all__ = ["ACTION", "ADJACENCY", "GUIDE_MASK", "POSITION", "STATUS", "move_towards"]
 
 
 def move_towards(position: torch.Tensor, target: torch.Tensor) -> torch.Tensor:

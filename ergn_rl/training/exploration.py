@@ -23,6 +23,8 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import ExplorationType, exploration_type
 
+from ergn_rl.envs.keys import ACTION
+
 
 class GuidedEGreedy(TensorDictModuleBase):
     """Replace each UAV's action, with probability ``eps``, by the guide's (or a random) one.
@@ -39,7 +41,7 @@ class GuidedEGreedy(TensorDictModuleBase):
     """
 
     def __init__(self, guide: TensorDictModuleBase, eps_init: float = 1.0, uniform: float = 0.3,
-                 n_actions: int = 5, action_key=("agents", "action"), device=None) -> None:
+                 n_actions: int = 5, action_key=ACTION, device=None) -> None:
         super().__init__()
         self.guide = guide
         self.uniform = float(uniform)
