@@ -13,10 +13,14 @@ savings are computed from the same tensors, for layouts not implemented here:
 ===================  ========================================================================
 column               saving
 ===================  ========================================================================
+unread LSTM next     drop ``("next", "agents", "recurrent_state_h" | "_c")``: ``DQNLoss`` (and
+                     ``FusedDQNLoss``'s default) never reads it (it recomputes the next state)
 next from t+1        drop every ``("next", <net input>)`` entry: within a trajectory it is the
-                     input of the step after the n-step window (``t + m``), so a sequential
-                     storage can gather it by index; one terminal record per episode
-                     (``max_steps`` world-steps) is kept for the bootstrap at the time limit
+                     input of the step after the n-step window (``t + m``), so a storage kept
+                     in trajectory order can gather it by index; one extra record per world is
+                     kept at each collector-batch edge (every ``frames_per_batch / env.batch``
+                     steps) and at each episode end (``max_steps``, the bootstrap at the time
+                     limit)
 adjacency bits       the bool ``[N, N]`` adjacency (1 byte per entry) packed 8 entries a byte
 adjacency from pos.  the adjacency rebuilt from ``int8`` positions (2 bytes per UAV,
                      maps up to 127 cells) in the loss: ``|p_i - p_j|^2 <= comm_range^2``
@@ -50,14 +54,16 @@ def key_bytes(step) -> dict:
             for k, t in step.items(include_nested=True, leaves_only=True)}
 
 
-def savings(sizes: dict, net_inputs: list, uavs: int, episode: int) -> dict:
-    """Bytes saved per world-step by each layout of the module docs."""
+def savings(sizes: dict, net_inputs: list, uavs: int, kept: float) -> dict:
+    """Bytes saved per world-step by each layout of the module docs (``kept``: the share of
+    world-steps that still store their next entries)."""
     nxt = sum(sizes[("next", *k)] for k in net_inputs)
+    lstm_next = sum(sizes.get(("next", *k), 0) for k in (RECURRENT_STATE_H, RECURRENT_STATE_C))
     adjacency = [k for k in sizes if k[-2:] == ADJACENCY]
     adj_bytes = sum(sizes[k] for k in adjacency)
     per_matrix = -(-uavs * uavs // 8)
     small = sizes[ACTION] - uavs + sizes.get(STEPS_KEY, 0) - (uavs if STEPS_KEY in sizes else 0)
-    out = {"next from t+1": nxt * (1 - 1 / episode),
+    out = {"unread LSTM next": lstm_next, "next from t+1": nxt * (1 - kept),
            "adjacency bits": adj_bytes - per_matrix * len(adjacency),
            "adjacency from pos.": adj_bytes - 2 * uavs * len(adjacency),
            "small ints": small}
@@ -71,11 +77,13 @@ def row(variant: str, uavs: int) -> dict:
     step = transitions[0]
     sizes = key_bytes(step)
     net_inputs = [k if isinstance(k, tuple) else (k,) for k in actor.module[0].in_keys]
+    steps_per_batch = int(cfg.loop.frames_per_batch) // int(cfg.env.batch)
+    kept = 1 / steps_per_batch + 1 / int(cfg.env.max_steps)
     lstm = sum(sizes.get(p + k, 0) for k in (RECURRENT_STATE_H, RECURRENT_STATE_C)
                for p in ((), ("next",)))
     return dict(variant=variant, uavs=uavs, total=bytes_per_step(step), lstm=lstm,
                 obs_dim=step.get(("agents", "observation")).shape[-1],
-                saved=savings(sizes, net_inputs, uavs, int(cfg.env.max_steps)))
+                saved=savings(sizes, net_inputs, uavs, kept))
 
 
 def print_table(rows: list[dict], capacity: int) -> None:

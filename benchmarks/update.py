@@ -14,9 +14,9 @@ update, Adam, gradient clipping at 10). The replay buffer (``make_replay_buffer`
 post-processed and stored as the loop stores them (``make_postproc``, ``transition_keys``,
 n-step returns). One update = ``buffer.sample()`` (128 world-steps), loss, ``zero_grad``,
 ``backward``, ``clip_grad_norm_``, ``Adam.step``, ``SoftUpdate.step``: the loop's
-``gradient_step``. ``DQNLoss`` and ``FusedDQNLoss`` (``"recomputed"``, the same numbers; for
-``ergn_lstm`` also ``"stored"``) share the online network and run in turn, update by update, so
-load on the machine hits them alike; each row is the minimum (and median) over ``--repeats``.
+``gradient_step``. The configurations below share the online network and run in turn, update
+by update, so load on the machine hits them alike; each row is the minimum (and median) over
+``--repeats``.
 
 Compute floor: every matrix product of one update, taken from the network with forward hooks
 (``nn.Linear``, ``nn.LSTM``'s gate products, the attention's two batched products), timed back
@@ -29,12 +29,21 @@ runs for the LSTM variant is not part of the floor.
 =================  ======================================================================
 column             meaning
 =================  ======================================================================
-GFLOP              matrix-product work of one update (3 forward + 1 backward)
-floor ms           those products alone, back to back (sustained GFLOP/s beside it)
-DQNLoss, fused     one full update, ms (min / median)
-speed-up           DQNLoss / fused (minima)
-x floor            fused / floor
+GFLOP / update     matrix-product work of one update (3 forward + 1 backward)
+floor ms           those products alone, back to back (taking turns with the updates, so
+                   load on the machine hits them alike); GFLOP/s from the minimum
+update ms          one full update of each configuration (min / median over the repeats)
+speed-up           DQNLoss / configuration (minima)
+x floor            configuration / floor (minima)
+per phase          median ms of sample, loss forward, backward, clip + Adam, target update
 =================  ======================================================================
+
+Configurations: ``DQNLoss`` (torchrl's, as the loop had it before ``make_loss`` took the fused
+one); ``fused`` (``FusedDQNLoss``, the same numbers);
+``exact=False`` (``torch.lstm_cell``, explicit attention softmax; equal to rounding);
+``stored`` (``next_recurrent_state="stored"``, ``ergn_lstm`` only: other numbers, see
+:mod:`ergn_rl.training.fused_loss`); the fastest of those plus two loop changes,
+``torch.optim.Adam(..., fused=True)`` and :class:`~ergn_rl.training.fused_loss.ForeachSoftUpdate`.
 """
 
 from __future__ import annotations
@@ -52,12 +61,13 @@ from ergn_rl.envs import make_env, scenario_fields
 from ergn_rl.modules import GraphAttentionNet
 from ergn_rl.policies import make_qvalue_actor, make_value_net_from_cfg, value_net_primers
 from ergn_rl.training import builders as B
-from ergn_rl.training.fused_loss import ForeachSoftUpdate, FusedDQNLoss
+from ergn_rl.training.fused_loss import ForeachSoftUpdate, FusedDQNLoss, dqn_loss_like
 from ergn_rl.training.n_step import n_step_returns
 from ergn_rl.training.replay import make_replay_buffer, transition_keys
 
 VARIANTS = ("dqn", "dgn", "ergn", "ergn_lstm")
 PHASES = ("sample", "forward", "backward", "optimizer", "target update")
+FLOOR = "matmul floor"
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -91,8 +101,8 @@ def collect(variant: str, worlds: int, steps: int, overrides=()) -> tuple:
 
 def make_update(loss, buffer, cfg, adam: dict | None = None, updater=SoftUpdate):
     """The loop's ``gradient_step`` for ``loss`` (``adam``: extra ``Adam`` arguments,
-    ``updater``: the target updater class); ``step(phases)`` adds each phase's seconds to
-    ``phases`` and returns the total."""
+    ``updater``: the target updater class); ``step(phases)`` appends each phase's seconds to
+    ``phases[phase]`` and returns the total."""
     updater = updater(loss, tau=float(cfg.td.tau))
     optimizer = torch.optim.Adam(loss.parameters(), lr=float(cfg.optim.lr), **(adam or {}))
     params = list(loss.parameters())
@@ -113,7 +123,7 @@ def make_update(loss, buffer, cfg, adam: dict | None = None, updater=SoftUpdate)
         updater.step()
         t5 = time.perf_counter()
         for name, dt in zip(PHASES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4)):
-            phases[name] += dt
+            phases[name].append(dt)
         return t5 - t0
 
     return step
@@ -162,35 +172,37 @@ def flops(shapes: list[tuple]) -> int:
     return sum(2 * torch.Size(dims).numel() for _, *dims in shapes)
 
 
-def time_matmuls(shapes: list[tuple], repeats: int) -> float:
-    """Minimum seconds to run ``shapes`` back to back (``torch.mm`` / ``torch.bmm``)."""
+def matmul_step(shapes: list[tuple]):
+    """``step(phases)`` running ``shapes`` back to back (``torch.mm`` / ``torch.bmm`` on
+    fresh tensors of those shapes), timed like an update so it can take turns with them."""
     pairs = []
     for kind, *dims in shapes:
         *b, m, k, n = dims
         pairs.append((torch.mm if kind == "mm" else torch.bmm,
                       torch.randn(*b, m, k), torch.randn(*b, k, n)))
-    best = float("inf")
-    for _ in range(repeats + 1):
+
+    def step(phases) -> float:
         t0 = time.perf_counter()
         for fn, a, w in pairs:
             fn(a, w)
-        best = min(best, time.perf_counter() - t0)
-    return best
+        return time.perf_counter() - t0
+
+    return step
 
 
-def floor(net, buffer, repeats: int) -> tuple[float, float]:
-    """``(GFLOP, seconds)`` of one update's matrix products (3 forward + 1 backward)."""
+def floor(net, buffer) -> tuple[float, object]:
+    """``(GFLOP, step)`` of one update's matrix products (3 forward + 1 backward)."""
     fwd = matmul_shapes(net, buffer.sample())
     work = fwd * 3 + backward_shapes(fwd)
-    return flops(work) / 1e9, time_matmuls(work, repeats)
+    return flops(work) / 1e9, matmul_step(work)
 
 
 def compare(steps: dict, repeats: int) -> tuple[dict, dict]:
     """Run every update in turn ``repeats`` times: ``({name: [seconds]}, {name: phases})``."""
-    times, phases = defaultdict(list), {name: defaultdict(float) for name in steps}
+    times, phases = defaultdict(list), {name: defaultdict(list) for name in steps}
     for step in steps.values():
         for _ in range(3):  # warm-up
-            step(defaultdict(float))
+            step(defaultdict(list))
     for _ in range(repeats):
         for name, step in steps.items():
             times[name].append(step(phases[name]))
@@ -212,9 +224,10 @@ STORED = ("fused stored", "fused stored, exact=False")
 
 
 def updates(cfg, actor, buffer) -> dict:
-    """``{config name: update step}``: ``DQNLoss`` from ``make_loss`` and the fused losses
-    configured like it (the ``"stored"`` ones only for the variant with memory)."""
-    reference, _ = B.make_loss(actor, cfg.td)
+    """``{config name: update step}``: torchrl's ``DQNLoss`` and the fused losses, configured as
+    ``make_loss`` configures the loop's (the ``"stored"`` ones only for the variant with
+    memory)."""
+    reference = dqn_loss_like(B.make_loss(actor, cfg.td)[0])
     recurrent = cfg.algo.name == "ergn_lstm"
     fastest = CONFIGS[STORED[1] if recurrent else "fused, exact=False"][0]
     out = {}
@@ -235,13 +248,13 @@ def bench(variant: str, args) -> list[dict]:
     cfg, actor, transitions = collect(variant, args.worlds, args.steps, args.overrides)
     buffer = make_replay_buffer(cfg.replay, transitions.shape[0])
     buffer.extend(transitions)
-    steps = updates(cfg, actor, buffer)
+    gflop, floor_step = floor(actor.module[0], buffer)
+    steps = {FLOOR: floor_step, **updates(cfg, actor, buffer)}
     rows = []
     for threads in args.threads:
         torch.set_num_threads(threads)
-        gflop, floor_s = floor(actor.module[0], buffer, args.repeats)
         times, phases = compare(steps, args.repeats)
-        rows.append(dict(variant=variant, threads=threads, gflop=gflop, floor=floor_s,
+        rows.append(dict(variant=variant, threads=threads, gflop=gflop, floor=min(times[FLOOR]),
                          times=times, phases=phases, repeats=args.repeats))
         if args.profile:
             profile(steps[list(steps)[-1]])
@@ -253,29 +266,33 @@ def profile(step) -> None:
 
     with torch_profile() as prof:
         for _ in range(10):
-            step(defaultdict(float))
+            step(defaultdict(list))
     print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=25))
 
 
 def print_tables(rows: list[dict]) -> None:
-    print("\n| variant | threads | GFLOP / update | floor ms | GFLOP/s |")
+    print("\n| variant | threads | GFLOP / update | floor ms (min / median) | GFLOP/s |")
     print("|---|---:|---:|---:|---:|")
     for r in rows:
-        print(f"| {r['variant']} | {r['threads']} | {r['gflop']:.2f} | {r['floor'] * 1e3:.1f} | "
+        print(f"| {r['variant']} | {r['threads']} | {r['gflop']:.2f} | {ms(r['times'][FLOOR])} | "
               f"{r['gflop'] / r['floor']:.0f} |")
     print("\n| variant | threads | configuration | update ms (min / median) | speed-up | x floor |")
     print("|---|---:|---|---:|---:|---:|")
     for r in rows:
         base = min(r["times"]["DQNLoss"])
         for name, t in r["times"].items():
+            if name == FLOOR:
+                continue
             print(f"| {r['variant']} | {r['threads']} | {name} | {ms(t)} | {base / min(t):.2f} | "
                   f"{min(t) / r['floor']:.2f} |")
-    print("\nMean ms per phase:\n")
+    print("\nMedian ms per phase:\n")
     print("| variant | threads | configuration | " + " | ".join(PHASES) + " | total |")
     print("|---|---:|---|" + "---:|" * (len(PHASES) + 1))
     for r in rows:
         for name, phases in r["phases"].items():
-            cells = [phases[p] / r["repeats"] * 1e3 for p in PHASES]
+            if name == FLOOR:
+                continue
+            cells = [statistics.median(phases[p]) * 1e3 for p in PHASES]
             print(f"| {r['variant']} | {r['threads']} | {name} | "
                   + " | ".join(f"{c:.2f}" for c in cells) + f" | {sum(cells):.2f} |")
 

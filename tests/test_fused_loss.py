@@ -11,14 +11,19 @@ import pytest
 import torch
 from tensordict.nn import TensorDictModuleBase
 from torchrl.data import Categorical
-from torchrl.objectives import SoftUpdate
+from torchrl.objectives import DQNLoss, SoftUpdate
 
 from ergn_rl.envs import make_env, scenario_fields
-from ergn_rl.envs.keys import ACTION_VALUE, AGENT_TERMINATED, RECURRENT_STATE_H
+from ergn_rl.envs.keys import (
+    ACTION_VALUE,
+    AGENT_TERMINATED,
+    RECURRENT_STATE_C,
+    RECURRENT_STATE_H,
+)
 from ergn_rl.modules import AgentLSTM
 from ergn_rl.policies import make_qvalue_actor, make_value_net_from_cfg, value_net_primers
 from ergn_rl.training import builders as B
-from ergn_rl.training.fused_loss import ForeachSoftUpdate, FusedDQNLoss
+from ergn_rl.training.fused_loss import ForeachSoftUpdate, FusedDQNLoss, dqn_loss_like
 from ergn_rl.training.n_step import n_step_returns
 from ergn_rl.training.replay import transition_keys, use_sequence_training
 from tests.conftest import compose
@@ -50,7 +55,8 @@ def _rollout(overrides: tuple):
 
 def _sample(overrides: tuple, n_step: int):
     """``(cfg, actor, sample [SAMPLE])``: replayed transitions with ``n_step``-step returns,
-    a few UAVs terminated (out of energy) besides the episode ends, drawn at random."""
+    a few UAVs terminated (out of energy) besides the episode ends, noise in the stored LSTM
+    state of the first steps (the loss must zero it there), drawn at random."""
     cfg, actor, batch = _rollout(overrides)
     net = actor.module[0]
     transitions = n_step_returns(batch.select(*transition_keys(net)), n_step,
@@ -58,6 +64,13 @@ def _sample(overrides: tuple, n_step: int):
     terminated = transitions.get(("next", *AGENT_TERMINATED)).clone()
     terminated[::7, 0] = True
     transitions.set(("next", *AGENT_TERMINATED), terminated)
+    if RECURRENT_STATE_H in transitions.keys(True):  # resets must zero the stored state
+        starts = transitions.get("is_init").squeeze(-1)
+        noise = torch.Generator().manual_seed(3)
+        for key in (RECURRENT_STATE_H, RECURRENT_STATE_C):
+            state = transitions.get(key).clone()
+            state[starts] = torch.randn(state[starts].shape, generator=noise)
+            transitions.set(key, state)
     rows = torch.randperm(transitions.shape[0], generator=torch.Generator().manual_seed(1))
     sample = transitions[rows[:SAMPLE]].clone()
     assert sample.get(("next", "agents", "done")).any() and terminated.any()
@@ -65,10 +78,13 @@ def _sample(overrides: tuple, n_step: int):
 
 
 def _losses(overrides: tuple, n_step: int, double: bool, loss: str = "l2", **fused_kwargs):
-    """``(cfg, actor, sample, DQNLoss from make_loss, FusedDQNLoss like it)``; the target
-    network is moved off the online one so that the double-DQN choice matters."""
+    """``(cfg, actor, sample, torchrl's DQNLoss, FusedDQNLoss)``, both configured as the loop's
+    ``make_loss``; the target network is moved off the online one so that the double-DQN
+    choice matters."""
     cfg, actor, sample = _sample(overrides, n_step)
-    reference, _ = B.make_loss(actor, _td(n_step, double, loss))
+    wired, _ = B.make_loss(actor, _td(n_step, double, loss))
+    reference = dqn_loss_like(wired)
+    assert type(reference) is DQNLoss
     generator = torch.Generator().manual_seed(2)
     with torch.no_grad():
         for p in reference.target_value_network_params.values(True, True):
@@ -129,6 +145,15 @@ def test_fast_kernels_agree_to_rounding(overrides, mode):
         torch.testing.assert_close(y, x)
 
 
+def test_make_loss_wires_the_fused_loss_with_dqn_loss_numbers():
+    cfg, actor, sample = _sample(("algo=ergn_lstm",), 3)
+    wired, _ = B.make_loss(actor, cfg.td)
+    assert isinstance(wired, FusedDQNLoss) and wired.fused
+    reference = dqn_loss_like(wired)
+    params = list(actor.parameters())
+    _assert_same(_run(reference, sample, params), _run(wired, sample, params))
+
+
 def test_double_dqn_and_n_step_change_the_target():
     """The cases above are not vacuous: each switch moves the loss."""
     values = {}
@@ -159,7 +184,7 @@ def test_stored_next_state_is_dqn_loss_on_the_stored_state(double, n_step):
                                                    next_recurrent_state="stored")
     net = actor.module[0]
     stored = make_qvalue_actor(_KeepStoredNext(net), Categorical(5, shape=(cfg.env.uavs,)))
-    expected, _ = B.make_loss(stored, _td(n_step, double))
+    expected = dqn_loss_like(B.make_loss(stored, _td(n_step, double))[0])
     expected.target_value_network_params.update_(
         dict(zip(expected.target_value_network_params.keys(True, True),
                  reference.target_value_network_params.values(True, True))))

@@ -109,7 +109,7 @@ from ergn_rl.modules import (
     rescue_mask,
 )
 
-__all__ = ["FusedDQNLoss", "ForeachSoftUpdate", "NEXT_STATE_MODES"]
+__all__ = ["FusedDQNLoss", "ForeachSoftUpdate", "NEXT_STATE_MODES", "dqn_loss_like"]
 
 NEXT_STATE_MODES = ("recomputed", "stored")
 
@@ -329,10 +329,9 @@ class FusedDQNLoss(DQNLoss):
 
     @classmethod
     def from_dqn(cls, loss: DQNLoss, **kwargs) -> FusedDQNLoss:
-        """A ``FusedDQNLoss`` configured as ``loss``: same value network (shared), constructor
-        settings, keys and value estimator (shared, with its ``steps_to_next_obs`` key), and a
-        copy of its target parameters. (Not ``from_dqn_loss``: torchrl wraps every public
-        method whose name ends in ``loss`` as a forward.)
+        """A ``FusedDQNLoss`` configured as ``loss`` (see :func:`dqn_loss_like`). (Not
+        ``from_dqn_loss``: torchrl wraps every public method whose name ends in ``loss`` as a
+        forward.)
 
         Example:
             >>> from torchrl.data import Categorical
@@ -346,15 +345,7 @@ class FusedDQNLoss(DQNLoss):
             >>> new.value_estimator is old.value_estimator, new.double_dqn
             (True, True)
         """
-        new = cls(loss.value_network, loss_function=loss.loss_function,
-                  delay_value=loss.delay_value, double_dqn=loss.double_dqn,
-                  action_space=loss.action_space, reduction=loss.reduction,
-                  use_prioritized_weights=loss.use_prioritized_weights, **kwargs)
-        new.set_keys(**vars(loss.tensor_keys))
-        new._value_estimator = loss.value_estimator  # (nn.Module.__setattr__ skips the setter)
-        if loss.delay_value:
-            new.target_value_network_params.update_(loss.target_value_network_params)
-        return new
+        return dqn_loss_like(loss, cls, **kwargs)
 
     @property
     def fused(self) -> bool:
@@ -430,6 +421,32 @@ class FusedDQNLoss(DQNLoss):
                 and self.tensor_keys.priority_weight in tensordict.keys():
             weights = tensordict.get(self.tensor_keys.priority_weight)
         return TensorDict(loss=self._reduce_loss(loss, tensordict=tensordict, weights=weights))
+
+
+def dqn_loss_like(loss: DQNLoss, cls: type = DQNLoss, **kwargs) -> DQNLoss:
+    """A ``cls`` (torchrl's ``DQNLoss`` by default, or :class:`FusedDQNLoss`) configured as
+    ``loss``: the same value network (shared), constructor settings, keys, value estimator
+    (shared, with its ``steps_to_next_obs`` key) and a copy of its target parameters.
+    ``kwargs`` go to ``cls`` (``next_recurrent_state``, ``exact``).
+
+    Example:
+        >>> from torchrl.data import Categorical
+        >>> from ergn_rl.policies.factory import make_qvalue_actor, make_value_network
+        >>> actor = make_qvalue_actor(make_value_network("dgn", 8), Categorical(5, shape=(3,)))
+        >>> fused = FusedDQNLoss(actor, double_dqn=True, action_space="categorical")
+        >>> type(dqn_loss_like(fused)).__name__  # torchrl's own, e.g. as a reference
+        'DQNLoss'
+    """
+    new = cls(loss.value_network, loss_function=loss.loss_function,
+              delay_value=loss.delay_value, double_dqn=loss.double_dqn,
+              action_space=loss.action_space, reduction=loss.reduction,
+              use_prioritized_weights=loss.use_prioritized_weights, **kwargs)
+    new.set_keys(**vars(loss.tensor_keys))
+    if loss._value_estimator is not None:
+        new._value_estimator = loss.value_estimator  # (nn.Module.__setattr__ skips the setter)
+    if loss.delay_value:
+        new.target_value_network_params.update_(loss.target_value_network_params)
+    return new
 
 
 class ForeachSoftUpdate(SoftUpdate):
