@@ -6,7 +6,7 @@
 #   ARGS="recipe=paper" bash scripts/paper_results.sh DIR      extra overrides for every run
 #   TRAIN_ONLY=1 ALGOS=dqn,dgn SEEDS=0,1 bash scripts/paper_results.sh DIR   part of the sweep
 #   SKIP_TRAIN=1 bash scripts/paper_results.sh DIR              re-evaluates an existing sweep
-#   SKIP_TRAIN=1 REUSE_EVAL=1 bash scripts/paper_results.sh DIR only the runs not yet evaluated
+#   SKIP_TRAIN=1 REUSE_EVAL=1 bash scripts/paper_results.sh DIR only what is not yet evaluated
 # The attribution study is scripts/ablation.sh.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -36,6 +36,7 @@ ls -d "$SWEEP"/*_s*/ | xargs -P 2 -I{} bash scripts/select_and_evaluate.sh {}
 
 # 3. scripted baselines on the same scenario and evaluation seed
 for algo in random local_frontier frontier; do
+  [ -n "${REUSE_EVAL:-}" ] && [ -f "$SWEEP/baselines/$algo/summary.json" ] && continue
   $PY -m ergn_rl.evaluate algo=$algo episodes=100 gif_every=4 \
     out_dir="$SWEEP/baselines/$algo" hydra.run.dir="$SWEEP/baselines/$algo"
 done
@@ -51,6 +52,7 @@ PYEOF
 echo "best ERGN-LSTM run: $best"
 for spec in "uavs5 env.uavs=5" "uavs20 env.uavs=20" "size40 env.size=40"; do
   set -- $spec
+  [ -n "${REUSE_EVAL:-}" ] && [ -f "$SWEEP/generalisation/$1/summary.json" ] && continue
   $PY -m ergn_rl.evaluate checkpoint="$best/checkpoints/best.pt" episodes=100 gif=false "$2" \
     label="ergn_lstm@$1" out_dir="$SWEEP/generalisation/$1" \
     hydra.run.dir="$SWEEP/generalisation/$1"
