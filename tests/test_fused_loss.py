@@ -213,10 +213,14 @@ def test_sequence_batches_and_sequence_mode_fall_back_to_dqn_loss():
     runs = sample.reshape(-1, 4)  # [runs, T]: what sequence training hands the loss
     params = list(actor.parameters())
     _assert_same(_run(reference, runs, params), _run(fused, runs, params))
-    _, actor, _, reference, _ = _losses(("algo=ergn_lstm",), 1, True)
+    _, actor, sample, reference, _ = _losses(("algo=ergn_lstm",), 1, True)
+    params = list(actor.parameters())
+    built_before = FusedDQNLoss.from_dqn(reference)
     use_sequence_training(actor.module[0])  # the LSTM reads [runs, T] as sequences
     try:
         assert not FusedDQNLoss.from_dqn(reference).fused
+        flat = sample.clone()  # even a flat batch: the loss built before the switch falls back
+        _assert_same(_run(reference, flat, params), _run(built_before, flat, params))
     finally:
         for m in actor.modules():
             if isinstance(m, AgentLSTM):

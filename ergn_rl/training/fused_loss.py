@@ -46,6 +46,10 @@ LSTM and everything before it), and with n-step transitions the next observation
 
 Both modes are identical for networks without memory.
 
+Also here: :func:`dqn_loss_like` (torchrl's ``DQNLoss`` configured as a given loss, e.g. as the
+reference of a test or a benchmark) and :class:`ForeachSoftUpdate` (``SoftUpdate``'s numbers with
+one ``torch._foreach_lerp_``). Timings: ``benchmarks/update.py`` and ``docs/benchmarks.md``.
+
 Examples:
     >>> import torch
     >>> from tensordict import TensorDict
@@ -324,6 +328,10 @@ class FusedDQNLoss(DQNLoss):
         self.next_recurrent_state = next_recurrent_state
         self.exact = exact
         compiled = compile_stages(self.value_network, exact)
+        online = {id(t) for t in self.value_network_params.values(True, True)}
+        own = {id(t) for t in (*self.value_network.parameters(), *self.value_network.buffers())}
+        if online != own:
+            compiled = None  # the online passes use the module's own tensors: they must be these
         self._stages, self._q_module = compiled if compiled else (None, None)
         self._net_in_keys = [_key(k) for k in self.value_network.in_keys]
 
@@ -353,9 +361,11 @@ class FusedDQNLoss(DQNLoss):
 
     def _use_fused(self, tensordict: TensorDictBase) -> bool:
         estimator = self.value_estimator
-        return (self.fused and self.action_space == "categorical" and self.delay_value
-                and tensordict.batch_dims == 1 and type(estimator) is TD0Estimator
-                and not estimator.average_rewards)
+        step_mode = all(s.module.step_mode for s in self._stages or ()
+                        if isinstance(s, _LSTMStage))  # use_sequence_training may come later
+        return (self.fused and step_mode and self.action_space == "categorical"
+                and self.delay_value and tensordict.batch_dims == 1
+                and type(estimator) is TD0Estimator and not estimator.average_rewards)
 
     @dispatch
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
