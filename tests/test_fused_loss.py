@@ -59,7 +59,7 @@ def _sample(overrides: tuple, n_step: int):
     state of the first steps (the loss must zero it there), drawn at random."""
     cfg, actor, batch = _rollout(overrides)
     net = actor.module[0]
-    transitions = n_step_returns(batch.select(*transition_keys(net)), n_step,
+    transitions = n_step_returns(batch.select(*transition_keys(net, keep_next_state=True)), n_step,
                                  float(cfg.td.gamma)).reshape(-1)
     terminated = transitions.get(("next", *AGENT_TERMINATED)).clone()
     terminated[::7, 0] = True

@@ -320,3 +320,31 @@ def test_guided_exploration_takes_the_guides_actions_when_eps_is_one():
     guided.eps.fill_(1.0)
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         assert guided(td.clone())["agents", "action"].tolist() == [[1, 1, 1]]
+
+
+def test_the_next_lstm_state_is_not_stored_and_the_loss_does_not_need_it(tiny):
+    """Single transitions leave ``("next", "agents", "recurrent_state_*")`` out of the buffer
+    (DQNLoss recomputes it): the loss and its gradients are those of the full transition."""
+    from ergn_rl.training.fused_loss import dqn_loss_like
+    from ergn_rl.training.n_step import n_step_returns
+
+    cfg = compose([*tiny, "algo=ergn_lstm"])
+    torch.manual_seed(0)
+    value_net, actor, env = _learner(cfg)
+    with torch.no_grad():
+        batch = B.make_postproc(cfg.reward, cfg.env)(env.rollout(12, actor))
+    slim, full = (n_step_returns(batch.select(*R.transition_keys(value_net, keep_next_state=k)),
+                                 3, 0.95).reshape(-1) for k in (False, True))
+    assert ("next", "agents", "recurrent_state_h") in full.keys(True)
+    assert ("next", "agents", "recurrent_state_h") not in slim.keys(True)
+    fused, _ = B.make_loss(actor, cfg.td)
+    for loss_module in (fused, dqn_loss_like(fused)):
+        grads = []
+        for sample in (slim, full):
+            loss_module.zero_grad()
+            loss = loss_module(sample.clone())["loss"]
+            loss.backward()
+            grads.append([p.grad.clone() for p in value_net.parameters()])
+            grads[-1].append(loss.detach())
+        for a, b in zip(*grads):
+            assert torch.equal(a, b)

@@ -33,12 +33,15 @@ from ergn_rl.envs.keys import (
 from ergn_rl.modules import AgentLSTM
 
 
-def transition_keys(value_net, sequences: bool = False) -> list:
+def transition_keys(value_net, sequences: bool = False, keep_next_state: bool = False) -> list:
     """The keys one stored transition needs: what the value net reads, now and next, plus the
     action, reward and flags (and the trajectory ids when training on sequences). Everything
-    else (the explored map, positions...) stays out."""
+    else (the explored map, positions...) stays out, and so does the next LSTM state of single
+    transitions: ``DQNLoss`` recomputes it from the stored one (a third of ERGN-LSTM's bytes;
+    ``keep_next_state=True`` keeps it, for ``FusedDQNLoss(next_recurrent_state="stored")``)."""
     inputs = [k if isinstance(k, tuple) else (k,) for k in value_net.in_keys]
-    nxt = [("next", *k) for k in inputs]
+    recurrent = {RECURRENT_STATE_H, RECURRENT_STATE_C}
+    nxt = [("next", *k) for k in inputs if sequences or keep_next_state or k not in recurrent]
     extra = [ACTION, ("next", *TRAIN_REWARD), ("next", *AGENT_DONE),
              ("next", *AGENT_TERMINATED)]
     return list(dict.fromkeys(inputs + nxt + extra + ([TRAJ_IDS] if sequences else [])))
