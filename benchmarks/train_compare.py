@@ -63,6 +63,7 @@ def main() -> None:
     parser.add_argument("--baseline", required=True, help="git revision to compare against")
     parser.add_argument("--rounds", type=int, default=1)
     parser.add_argument("--only", choices=sorted(SETTINGS))
+    parser.add_argument("--after-only", action="store_true", help="measure today's code only")
     args = parser.parse_args()
     trees = {"before": (worktree(args.baseline), OLD), "after": (ROOT, NEW)}
     print(f"baseline {args.baseline}; steady-state world-steps/s, share of the loop's time, "
@@ -74,6 +75,8 @@ def main() -> None:
             continue
         for r in range(args.rounds):
             for label, (tree, fields) in trees.items():
+                if args.after_only and label == "before":
+                    continue
                 m = measure(tree, fields, overrides, frames)
                 print(f"| {name} | {label} | {r + 1} | {m['fps']:.0f} | {100 * m['collect']:.0f}%"
                       f" | {100 * m['update']:.0f}% | {m['rss_gb']:.2f} GB |", flush=True)
