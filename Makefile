@@ -29,7 +29,7 @@ report: $(VENV)/.installed
 
 test: $(VENV)/.installed
 	$(PY) -m ruff check .
-	$(PY) -m pytest -q -n 2 $(ARGS)
+	$(PY) -m pytest -q -n 2 --dist loadgroup $(ARGS)
 
 lint: $(VENV)/.installed
 	$(PY) -m ruff check .

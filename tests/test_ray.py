@@ -34,6 +34,9 @@ from ergn_rl.training.ray_collector import (  # noqa: E402
 )
 
 ROOT = Path(__file__).resolve().parents[1]
+# one local Ray instance at a time: every Ray test runs on the same xdist worker
+# (`make test` runs pytest with --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("ray")
 SCENARIO = {"size": 8, "uavs": 3}
 WORKERS, WORLDS, T = 2, 2, 10  # frames_per_batch = WORKERS * WORLDS * T
 

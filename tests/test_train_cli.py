@@ -154,6 +154,7 @@ def test_multi_sync_collector_with_two_workers(tiny, tmp_path):
     assert int(rows[-1]["frames"]) >= 1600 and int(rows[-1]["updates"]) > 0
 
 
+@pytest.mark.xdist_group("ray")  # one local Ray instance at a time (tests/test_ray.py)
 def test_ray_collector_trains_a_checkpoint_that_evaluates(tiny, tmp_path):
     pytest.importorskip("ray")
     run = tmp_path / "run"
