@@ -3,7 +3,8 @@
     .venv/bin/python benchmarks/onnx_latency.py                       # committed s0 checkpoints
     .venv/bin/python benchmarks/onnx_latency.py --uavs 10 100 --calls 500 --threads 1
 
-For each committed checkpoint (``docs/results/runs/{0_dqn,1_dgn,2_ergn,3_ergn_lstm}_s0``): export
+For each committed checkpoint
+(``docs/results/sixth_report/runs/{0_dqn,1_dgn,2_ergn,3_ergn_lstm}_s0``): export
 it (:func:`ergn_rl.policies.onnx_export.export_onnx`, traced at the trained N = 10, after one
 warm-up export), then time one swarm step (one ``session.run``) at each ``--uavs`` on real
 inputs: the observations, adjacency and statuses of a reset of the trained scenario with that
@@ -83,7 +84,7 @@ def warm_up_exporter(out_dir: Path) -> None:
 
 
 def bench(run: str, uavs: list[int], calls: int, threads: int, out_dir: Path) -> list[dict]:
-    path = str(ROOT / "docs/results/runs" / run / "policy.pt")
+    path = str(ROOT / "docs/results/sixth_report/runs" / run / "policy.pt")
     policy, _ = load_policy(path, [1], 0)
     value_net = policy.module[0]
     info = export_onnx(value_net, out_dir / f"{run}.onnx", n_agents_example=10)

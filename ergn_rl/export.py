@@ -1,6 +1,6 @@
 """Export a trained checkpoint to ONNX: one file that runs a swarm of any size N.
 
-    python -m ergn_rl.export checkpoint=docs/results/runs/3_ergn_lstm_s0/policy.pt out=policy.onnx
+    python -m ergn_rl.export checkpoint=RUN/checkpoints/best.pt out=policy.onnx
     python -m ergn_rl.export checkpoint=PATH out=FILE.onnx verify_uavs=20   # check at N = 20
     python -m ergn_rl.export checkpoint=PATH out=FILE.onnx verify=false max_agents=4096
 

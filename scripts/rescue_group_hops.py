@@ -1,6 +1,7 @@
 """How many communication hops ERGN's rescue groups span (what a decentralised UAV must hear).
 
-    python scripts/rescue_group_hops.py docs/results/runs/2_ergn_s0/policy.pt --episodes 100
+    python scripts/rescue_group_hops.py docs/results/sixth_report/runs/2_ergn_s0/policy.pt \
+        --episodes 100
     python scripts/rescue_group_hops.py frontier --episodes 100      # a scripted policy
 
 Rolls the policy out greedily with :func:`ergn_rl.evaluation.rollout` (the paper scenario for a

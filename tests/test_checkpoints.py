@@ -14,7 +14,8 @@ from ergn_rl.evaluation import EvalResult, rollout
 from ergn_rl.policies import CheckpointError, load_checkpoint, save_checkpoint, upgrade
 from ergn_rl.policies.checkpoint import FORMAT_VERSION, config_of
 
-RUNS = Path(__file__).resolve().parents[1] / "docs" / "results" / "runs"
+# format-1 checkpoints of an earlier report, with the numbers they were evaluated to
+RUNS = Path(__file__).resolve().parents[1] / "docs" / "results" / "sixth_report" / "runs"
 
 
 def test_checkpoint_write_is_atomic(tmp_path, monkeypatch):

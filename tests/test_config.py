@@ -130,7 +130,8 @@ def test_user_errors_print_one_line_and_no_traceback(tmp_path):
                                    check=False))
     assert "checkpoint not found" in line and "missing.pt" in line
     broken = tmp_path / "broken.pt"
-    broken.write_bytes((ROOT / "docs/results/runs/0_dqn_s0/policy.pt").read_bytes()[:5000])
+    good = ROOT / "docs/results/sixth_report/runs/0_dqn_s0/policy.pt"
+    broken.write_bytes(good.read_bytes()[:5000])
     line = _one_line_error(run_cli("ergn_rl.evaluate", [f"checkpoint={broken}"], check=False))
     assert line.endswith(f"not an ergn_rl checkpoint (corrupt or truncated): {broken}")
     assert not (tmp_path / "metrics.csv").exists()

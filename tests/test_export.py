@@ -37,7 +37,7 @@ from .conftest import ROOT, run_cli  # noqa: E402
 # low batteries and a wide comm range: faults, rescues and merged rescue groups within 40 steps
 SMALL = dict(size=10, uavs=4, max_steps=40, energy_init=(4, 9), comm_range=3.0, rescue_energy=8)
 TINY_NET = dict(hidden=16, q_hidden=(16,), lstm_hidden=8, lstm_layers=2)
-CHECKPOINTS = {v: ROOT / "docs/results/runs" / f"{i}_{v}_s0/policy.pt"
+CHECKPOINTS = {v: ROOT / "docs/results/sixth_report/runs" / f"{i}_{v}_s0/policy.pt"
                for i, v in enumerate(VARIANTS)}
 
 

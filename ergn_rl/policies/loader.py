@@ -1,7 +1,7 @@
 """The one loader that evaluation, selection, diagnostics, export and users share.
 
     >>> from ergn_rl import load_policy
-    >>> policy, env = load_policy("docs/results/runs/3_ergn_lstm_s0/policy.pt",
+    >>> policy, env = load_policy("docs/results/runs/p7_ergn_lstm_default_s4/policy.pt",
     ...                           batch_size=[8], seed=0, uavs=20)
     >>> env.rollout(200, policy)["next", "coverage"].shape
     torch.Size([8, 200, 1])
