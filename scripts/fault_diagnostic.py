@@ -31,13 +31,20 @@ def load(policy: str, episodes: int, seed: int):
     return make_scripted_policy(policy, env.base_env), env
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def policy_args(doc: str, episodes: int, seed: int) -> argparse.Namespace:
+    """The diagnostic scripts' arguments: a policy (checkpoint or scripted name), episodes,
+    seed; torch is seeded with it."""
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
     parser.add_argument("policy", help="a checkpoint path, or " + " | ".join(SCRIPTED))
-    parser.add_argument("--episodes", type=int, default=40)
-    parser.add_argument("--seed", type=int, default=777)
+    parser.add_argument("--episodes", type=int, default=episodes)
+    parser.add_argument("--seed", type=int, default=seed)
     args = parser.parse_args()
     torch.manual_seed(args.seed)
+    return args
+
+
+def main() -> None:
+    args = policy_args(__doc__, episodes=40, seed=777)
     traj, _ = rollout(*load(args.policy, args.episodes, args.seed))
     stats = fault_stats(traj.get("position"), traj.get("status"))
     wait, nearest, healthy = stats["wait"], stats["nearest"], stats["healthy"]

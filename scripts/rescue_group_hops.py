@@ -20,14 +20,11 @@ inside the group only. All of it is batched tensor work over ``episodes x steps`
 
 from __future__ import annotations
 
-import argparse
-
 import torch
-from fault_diagnostic import load  # the sibling script's loader (scripts/ is on sys.path)
+from fault_diagnostic import load, policy_args  # the sibling script (scripts/ is on sys.path)
 
 from ergn_rl.evaluation import rollout
 from ergn_rl.modules import rescue_components
-from ergn_rl.policies.scripted import SCRIPTED
 
 UNREACHED = 1 << 20
 
@@ -91,12 +88,7 @@ def live_columns(coverage: torch.Tensor, cells: int) -> torch.Tensor:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("policy", help="a checkpoint path, or " + " | ".join(SCRIPTED))
-    parser.add_argument("--episodes", type=int, default=100)
-    parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args()
-    torch.manual_seed(args.seed)
+    args = policy_args(__doc__, episodes=100, seed=0)
     policy, env = load(args.policy, args.episodes, args.seed)
     cfg = env.base_env.config
     traj, _ = rollout(policy, env)
