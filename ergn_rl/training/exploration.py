@@ -1,6 +1,6 @@
 """Epsilon-greedy exploration whose exploratory actions can come from a scripted guide.
 
-With ``train.explore_policy=random`` the trainer uses TorchRL's ``EGreedyModule``: with
+With ``explore.guide=random`` the trainer uses TorchRL's ``EGreedyModule``: with
 probability epsilon a UAV takes a uniformly random action. With ``frontier`` it uses
 :class:`GuidedEGreedy`: with probability epsilon a UAV takes the action of the scripted
 frontier explorer (:mod:`ergn_rl.policies.scripted`), except for a ``uniform`` fraction of those
