@@ -257,7 +257,7 @@ def test_sigterm_leaves_no_ray_process(tmp_path, graceful):
         proc = subprocess.Popen([sys.executable, str(script)], cwd=tmp_path, env=env, text=True,
                                 stdout=subprocess.PIPE, stderr=err_file)
     try:
-        wait_for_line(proc, "READY", timeout=120, err=err)
+        wait_for_line(proc, "READY", timeout=300, err=err)  # Ray starts slowly on a busy machine
         pids = check_loopback_only(proc.pid)
         proc.send_signal(signal.SIGTERM)
         out = proc.communicate(timeout=60)[0]
