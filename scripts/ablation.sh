@@ -27,3 +27,8 @@ fi
 export PY REUSE_EVAL
 ls -d "$SWEEP"/*_s*/ | xargs -P 2 -I{} bash scripts/select_and_evaluate.sh {}
 $PY -m ergn_rl.report "$SWEEP" --out "$SWEEP/report"
+# each evaluated run's small artifacts under docs/results/STUDY/runs (STUDY: the folder's name)
+for run in "$SWEEP"/*_s*/; do
+  [ -f "$run/evaluation/summary.json" ] || continue
+  PY=$PY bash scripts/keep_run.sh "$run" "docs/results/$(basename "$SWEEP")/runs/$(basename "$run")"
+done

@@ -64,14 +64,7 @@ $PY -m ergn_rl.report "$SWEEP" --out docs/results --inject docs/results.md --inj
 # 6. small artifacts next to the report: per-run logs and summaries, final checkpoints, frames
 rm -rf docs/results/runs docs/results/evaluations
 for run in "$SWEEP"/*_s*/; do
-  name=$(basename "$run"); dst=docs/results/runs/$name; mkdir -p "$dst"
-  cp "$run/metrics.csv" "$run/config.yaml" "$run/selection.csv" "$dst/"
-  cp "$run/evaluation/summary.json" "$dst/evaluation_summary.json"
-  cp "$run/evaluation/coverage_curve.csv" "$dst/evaluation_coverage_curve.csv"
-  [ -f "$run/summary.json" ] && cp "$run/summary.json" "$dst/"
-  [ -f "$run/evaluation_final/summary.json" ] && \
-    cp "$run/evaluation_final/summary.json" "$dst/evaluation_final_summary.json"
-  $PY -m ergn_rl.policies.checkpoint slim "$run/checkpoints/best.pt" "$dst/policy.pt"
+  PY=$PY bash scripts/keep_run.sh "$run" "docs/results/runs/$(basename "$run")"
 done
 for g in "$SWEEP"/baselines/* "$SWEEP"/generalisation/*; do
   dst=docs/results/evaluations/$(basename "$g"); mkdir -p "$dst"
