@@ -22,7 +22,6 @@ from ergn_rl.envs import make_env, scenario_fields
 from ergn_rl.evaluation import EvalResult, rollout
 from ergn_rl.evaluation.outputs import format_table, save_eval_outputs
 from ergn_rl.policies import load_policy, make_scripted_policy
-from ergn_rl.policies.checkpoint import config_of, load_checkpoint
 from ergn_rl.policies.scripted import SCRIPTED
 
 
@@ -56,16 +55,12 @@ def main(cfg: DictConfig) -> float:
                            gif_every=int(cfg.gif_every))
     result = EvalResult.from_trajectory(traj, env.base_env.size ** 2, frames)
     out_dir = cfg.out_dir or hc.runtime.output_dir
-    label = cfg.label or label or _trained_variant(cfg.checkpoint)
+    label = cfg.label or label or policy.module[0].variant  # the value net's variant
     summary = save_eval_outputs(result, out_dir, label=label)
     base = env.base_env
     print(format_table(summary, title=f"{label}: {cfg.episodes} greedy episodes, "
                        f"L={base.size} N={base.n_agents} -> {out_dir}"))
     return float(summary["coverage_final_mean"])
-
-
-def _trained_variant(path: str) -> str:
-    return str(config_of(load_checkpoint(path)).algo.name)
 
 
 if __name__ == "__main__":
