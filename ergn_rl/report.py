@@ -1,6 +1,12 @@
 """Turn a sweep's outputs into a results table and the paper's figures.
 
     python -m ergn_rl.report multirun/2026-12-12_16-00-00 [--out docs/results]
+    python -m ergn_rl.report docs/results/runs docs/results/ablation/runs \
+        --against recipe=default --name attribution --out docs/results/ablation
+
+With ``--against recipe=NAME`` (or ``algo=NAME``) it writes a comparison table instead: every
+group of runs beside the same variant's ``recipe=NAME`` runs (or the same recipe's ``algo=NAME``
+runs), with Welch 95% intervals on the differences (``ergn_rl/evaluation/compare.py``).
 
 A *training run* is any folder under DIR holding ``metrics.csv`` and ``config.yaml`` (written by
 ``ergn_rl.train``); its evaluation is ``evaluation/summary.json`` when present (from
@@ -19,6 +25,7 @@ from pathlib import Path
 
 import yaml
 
+from ergn_rl.evaluation.compare import compare_groups, comparison_table
 from ergn_rl.evaluation.plots import (
     plot_bars,
     plot_coverage_curves,
@@ -36,23 +43,32 @@ COLUMNS = (("coverage_final", "cells @ last step"), ("coverage_100", "cells @ 10
 NAN = float("nan")
 
 
-def find_runs(root: Path) -> tuple[dict, dict]:
-    """``(training, eval_only)``: variant -> list of run records."""
+def find_runs(root: Path | list[Path]) -> tuple[dict, dict]:
+    """``(training, eval_only)``: variant -> list of run records, from one folder or several."""
+    roots = root if isinstance(root, list) else [root]
     training, eval_only = defaultdict(list), defaultdict(list)
-    for metrics in sorted(root.rglob("metrics.csv")):
+    for metrics in sorted(m for r in roots for m in r.rglob("metrics.csv")):
         run = metrics.parent
         cfg = yaml.safe_load((run / "config.yaml").read_text())
+        # a run folder as trained, or as kept by scripts/keep_run.sh (flat evaluation_* files)
         summary_path = next((p for p in (run / "evaluation" / "summary.json",
+                                         run / "evaluation_summary.json",
                                          run / "eval" / "summary.json") if p.exists()), None)
+        curve = None
+        if summary_path:
+            curve = (run / "evaluation_coverage_curve.csv" if summary_path.parent == run
+                     else summary_path.parent / "coverage_curve.csv")
         train_summary = run / "summary.json"
-        final_path = run / "evaluation_final" / "summary.json"
+        final_path = next((p for p in (run / "evaluation_final" / "summary.json",
+                                       run / "evaluation_final_summary.json") if p.exists()),
+                          run / "evaluation_final" / "summary.json")
         training[_variant_label(cfg)].append({
             "final_eval": json.loads(final_path.read_text()) if final_path.exists() else None,
             "dir": run, "seed": cfg["seed"], "metrics": read_csv(metrics),
             "eval": json.loads(summary_path.read_text()) if summary_path else None,
-            "curve": summary_path.parent / "coverage_curve.csv" if summary_path else None,
+            "curve": curve,
             "train": json.loads(train_summary.read_text()) if train_summary.exists() else {}})
-    for summary in sorted(root.rglob("summary.json")):
+    for summary in sorted(p for r in roots for p in r.rglob("summary.json")):
         run = summary.parent
         if (run / "metrics.csv").exists() or (run.parent / "metrics.csv").exists():
             continue
@@ -150,13 +166,40 @@ def mean_curve(paths: list[Path], out: Path) -> Path:
     return out
 
 
-def make_report(root: Path, out: Path) -> tuple[Path, dict[str, str]]:
+def make_comparison(roots: list[Path], out: Path, against: str, name: str,
+                    order: tuple[str, ...] = ()) -> tuple[Path, str]:
+    """Write ``out/NAME.md`` and ``out/NAME.csv``: the evaluated training runs under ``roots``
+    compared ``against`` a reference recipe or variant; return ``(md path, markdown table)``."""
+    training, _ = find_runs(roots)
+    groups = {k: [r["eval"] for r in v if r.get("eval")] for k, v in training.items()}
+    rows = compare_groups({k: v for k, v in groups.items() if v}, against, order=order)
+    if not rows:
+        raise FileNotFoundError(f"no evaluated runs with a {against} reference under "
+                                f"{', '.join(map(str, roots))}")
+    out.mkdir(parents=True, exist_ok=True)
+    table = comparison_table(rows)
+    with open(out / f"{name}.csv", "w") as fh:
+        fh.write(",".join(rows[0]) + "\n")
+        for r in rows:
+            fh.write(",".join(f"{v:.3f}" if isinstance(v, float) else str(v)
+                              for v in r.values()) + "\n")
+    (out / f"{name}.md").write_text(
+        f"# {name}: runs compared against {against}\n\nMean of per-seed means ± 95% CI; "
+        "Δ: difference from the reference row, Welch 95% CI (bold: excludes 0).\n\n"
+        f"{table}\n")
+    print(table)
+    return out / f"{name}.md", table
+
+
+def make_report(root: Path | list[Path], out: Path) -> tuple[Path, dict[str, str]]:
     """Write ``report.md``, ``results.csv`` and the figures into ``out``; return
     ``(report path, {"results": markdown table, "seeds": per-seed table})``."""
-    training, eval_only = find_runs(root)
+    roots = root if isinstance(root, list) else [root]
+    where = ", ".join(str(r) for r in roots)
+    training, eval_only = find_runs(roots)
     if not training and not eval_only:
         raise FileNotFoundError(f"no training runs (metrics.csv) or evaluations (summary.json) "
-                                f"under {root}")
+                                f"under {where}")
     out.mkdir(parents=True, exist_ok=True)
     table, rows = build_table(training, eval_only)
     metrics = {k: [r["metrics"] for r in training[k]]
@@ -203,7 +246,7 @@ def make_report(root: Path, out: Path) -> tuple[Path, dict[str, str]]:
                 fh.write(",".join(f"{v:.3f}" if isinstance(v, float) else str(v)
                                   for v in r.values()) + "\n")
     seeds = build_seed_table(training) if training else ""
-    md = [f"# Results from `{root}`", "", "Mean of per-seed evaluation means ± 95% CI "
+    md = [f"# Results from `{where}`", "", "Mean of per-seed evaluation means ± 95% CI "
           "(Student t across seeds; a single run shows its mean).", "", table, ""]
     if seeds:
         md += ["Per seed: cells at the last step / repaired (last checkpoint's cells).", "",
@@ -235,16 +278,36 @@ def inject(table: str, target: Path, name: str = "results", required: bool = Tru
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m ergn_rl.report", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("dir", type=Path, help="a sweep directory (or any parent of runs)")
+    parser.add_argument("dir", type=Path, nargs="+",
+                        help="sweep directories (or any parents of runs)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default DIR/report)")
     parser.add_argument("--inject", type=Path, action="append", default=[],
                         help="also write the table between the <!-- results:start/end --> "
                              "markers of this markdown file, and the per-seed table between "
                              "its <!-- seeds:start/end --> markers if any (repeatable)")
+    parser.add_argument("--against", default=None, metavar="recipe=NAME|algo=NAME",
+                        help="write a comparison table against this reference instead")
+    parser.add_argument("--name", default="comparison",
+                        help="with --against: the file name and the <!-- NAME:start/end --> "
+                             "markers to inject into (default: comparison)")
+    parser.add_argument("--order", default="", help="with --against: comma-separated variants "
+                        "or recipes to list first, in this order")
     args = parser.parse_args(argv)
-    if not args.dir.is_dir():
-        parser.error(f"not a directory: {args.dir}")
-    path, tables = make_report(args.dir, args.out or args.dir / "report")
+    for d in args.dir:
+        if not d.is_dir():
+            parser.error(f"not a directory: {d}")
+    out = args.out or args.dir[0] / "report"
+    if args.against is not None:
+        try:
+            path, table = make_comparison(args.dir, out, args.against, args.name,
+                                          tuple(filter(None, args.order.split(","))))
+        except ValueError as err:
+            parser.error(str(err))
+        for target in args.inject:
+            inject(table, target, name=args.name)
+        print(f"comparison written to {path}")
+        return
+    path, tables = make_report(args.dir, out)
     for target in args.inject:
         inject(tables["results"], target)
         if tables["seeds"]:  # optional <!-- seeds:start/end --> markers: the per-seed table

@@ -5,6 +5,7 @@ from ``ergn_rl.training``."""
 from ergn_rl.evaluation.faults import fault_stats
 from ergn_rl.evaluation.metrics import EvalResult, evaluate_policy
 from ergn_rl.evaluation.rollout import rollout
-from ergn_rl.evaluation.stats import mean_ci, t_critical
+from ergn_rl.evaluation.stats import diff_ci, mean_ci, t_critical
 
-__all__ = ["EvalResult", "evaluate_policy", "fault_stats", "mean_ci", "rollout", "t_critical"]
+__all__ = ["EvalResult", "diff_ci", "evaluate_policy", "fault_stats", "mean_ci", "rollout",
+           "t_critical"]

@@ -40,3 +40,24 @@ def mean_ci(values: Sequence[float]) -> dict:
         return {"mean": mean, "std": 0.0, "ci95": float("nan"), "n": 1}
     std = math.sqrt(sum((x - mean) ** 2 for x in xs) / (n - 1))
     return {"mean": mean, "std": std, "ci95": t_critical(n - 1) * std / math.sqrt(n), "n": n}
+
+
+def diff_ci(a: Sequence[float], b: Sequence[float]) -> dict:
+    """Welch's comparison of two samples: ``{"diff": mean(a) - mean(b), "ci95", "df"}``.
+
+    The half-width is ``t_{0.975, df} * sqrt(var_a/n_a + var_b/n_b)`` with the
+    Welch-Satterthwaite ``df``, rounded down (a slightly wider, conservative interval). Needs at
+    least two values on each side; else ``ci95`` is NaN.
+    """
+    sa, sb = mean_ci(a), mean_ci(b)
+    diff = sa["mean"] - sb["mean"]
+    if sa["n"] < 2 or sb["n"] < 2:
+        return {"diff": diff, "ci95": float("nan"), "df": float("nan")}
+    va, vb = sa["std"] ** 2 / sa["n"], sb["std"] ** 2 / sb["n"]
+    denom = va**2 / (sa["n"] - 1) + vb**2 / (sb["n"] - 1)
+    if denom == 0:  # no spread (or one too small to square): the pooled degrees of freedom
+        df = float(sa["n"] + sb["n"] - 2)
+    else:
+        df = (va + vb) ** 2 / denom
+    return {"diff": diff, "ci95": t_critical(max(1, math.floor(df))) * math.sqrt(va + vb),
+            "df": df}
