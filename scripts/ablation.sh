@@ -2,21 +2,28 @@
 # The attribution study of docs/results.md: each recipe x variant x seed at the paper's scale
 # (800,000 world-steps), two runs at a time with one thread each, into their own sweep folder
 # (not docs/results/runs/, which holds the main table's runs only); then selection and
-# evaluation as for the main table, and the report.
-#   bash scripts/ablation.sh [SWEEP_DIR]                                   the attribution table
-#   RECIPES=paper_obs,paper ALGOS=dgn,ergn,ergn_lstm SEEDS=0,1,2,3,4 \
-#     bash scripts/ablation.sh multirun/paper_information                   the paper-information study
-#   TRAIN_ONLY=1 / SKIP_TRAIN=1 / REUSE_EVAL=1                             as in paper_results.sh
-# The recipe=default rows come from the main table's runs (scripts/paper_results.sh).
+# evaluation as for the main table, each run's small artifacts under docs/results/STUDY/runs
+# (STUDY: the folder's name), and the comparison table, injected into docs/results.md.
+#   bash scripts/ablation.sh [SWEEP_DIR]              the attribution table (multirun/ablation)
+#   bash scripts/paper_information.sh                 the paper-information study (same steps)
+#   TRAIN_ONLY=1 / SKIP_TRAIN=1 / REUSE_EVAL=1        as in paper_results.sh
+# The recipe=default rows come from the main table's runs (scripts/paper_results.sh), the
+# recipe=paper and recipe=paper_obs rows from the paper-information study.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 SWEEP=${1:-multirun/ablation}
+STUDY=$(basename "$SWEEP")
 FRAMES=${FRAMES:-800000}
 ALGOS=${ALGOS:-ergn_lstm,dgn}
 SEEDS=${SEEDS:-0,1,2}
-RECIPES=${RECIPES:-paper,no_guide,no_rescuer_bonus,no_stranded_bonus,no_rescue_credit,no_team_reward,one_step,no_beacons,no_sensors,no_near_offsets,paper_obs}
+RECIPES=${RECIPES:-no_guide,no_rescuer_bonus,no_stranded_bonus,no_rescue_credit,no_team_reward,one_step,no_beacons,no_sensors,no_near_offsets}
 ARGS=${ARGS:-}
+# the table: every run under these folders against the same variant's recipe=default
+AGAINST=${AGAINST:-recipe=default}
+ONLY=${ONLY:-$ALGOS}
+ORDER=${ORDER:-default,$RECIPES,paper_obs,paper}
+REPORT_DIRS=${REPORT_DIRS:-docs/results/runs docs/results/$STUDY/runs docs/results/paper_information/runs}
 
 if [ -z "${SKIP_TRAIN:-}" ]; then
   $PY -m ergn_rl.train -m hydra/launcher=local hydra.launcher.n_jobs=2 threads=1 \
@@ -26,9 +33,11 @@ fi
 [ -n "${TRAIN_ONLY:-}" ] && exit 0
 export PY REUSE_EVAL
 ls -d "$SWEEP"/*_s*/ | xargs -P 2 -I{} bash scripts/select_and_evaluate.sh {}
-$PY -m ergn_rl.report "$SWEEP" --out "$SWEEP/report"
-# each evaluated run's small artifacts under docs/results/STUDY/runs (STUDY: the folder's name)
 for run in "$SWEEP"/*_s*/; do
   [ -f "$run/evaluation/summary.json" ] || continue
-  PY=$PY bash scripts/keep_run.sh "$run" "docs/results/$(basename "$SWEEP")/runs/$(basename "$run")"
+  PY=$PY bash scripts/keep_run.sh "$run" "docs/results/$STUDY/runs/$(basename "$run")"
 done
+existing=$(for d in $REPORT_DIRS; do [ -d "$d" ] && echo "$d"; done)
+# shellcheck disable=SC2086
+$PY -m ergn_rl.report $existing --against "$AGAINST" --only "$ONLY" --order "$ORDER" \
+  --name "$STUDY" --out "docs/results/$STUDY" --inject docs/results.md

@@ -6,6 +6,9 @@
 set -euo pipefail
 PY=${PY:-.venv/bin/python}
 run=${1%/}
+if [ ! -f "$run/checkpoints/final.pt" ] && [ ! -f "$run/checkpoints/best.pt" ]; then
+  echo "skip $run: training has not finished (no checkpoints/final.pt)"; exit 0
+fi
 # (a run kept as its selected policy only, checkpoints/best.pt and selection.csv, is evaluated
 #  as it is: there is nothing to select from and no last checkpoint)
 if [ -n "${REUSE_EVAL:-}" ] && [ -f "$run/evaluation/summary.json" ] \
