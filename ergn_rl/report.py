@@ -25,7 +25,7 @@ from pathlib import Path
 
 import yaml
 
-from ergn_rl.evaluation.compare import compare_groups, comparison_table
+from ergn_rl.evaluation.compare import compare_groups, comparison_table, parse_against, split_label
 from ergn_rl.evaluation.plots import (
     plot_bars,
     plot_coverage_curves,
@@ -167,12 +167,16 @@ def mean_curve(paths: list[Path], out: Path) -> Path:
 
 
 def make_comparison(roots: list[Path], out: Path, against: str, name: str,
-                    order: tuple[str, ...] = ()) -> tuple[Path, str]:
+                    order: tuple[str, ...] = (), only: tuple[str, ...] = ()) -> tuple[Path, str]:
     """Write ``out/NAME.md`` and ``out/NAME.csv``: the evaluated training runs under ``roots``
-    compared ``against`` a reference recipe or variant; return ``(md path, markdown table)``."""
+    compared ``against`` a reference recipe or variant; return ``(md path, markdown table)``.
+    ``only``: keep these variants (``against=recipe=...``) or recipes (``against=algo=...``)."""
     training, _ = find_runs(roots)
     groups = {k: [r["eval"] for r in v if r.get("eval")] for k, v in training.items()}
-    rows = compare_groups({k: v for k, v in groups.items() if v}, against, order=order)
+    field, _ = parse_against(against)
+    groups = {k: v for k, v in groups.items() if v and (
+        not only or split_label(k)[0 if field == "recipe" else 1] in only)}
+    rows = compare_groups(groups, against, order=order)
     if not rows:
         raise FileNotFoundError(f"no evaluated runs with a {against} reference under "
                                 f"{', '.join(map(str, roots))}")
@@ -292,6 +296,8 @@ def main(argv: list[str] | None = None) -> None:
                              "markers to inject into (default: comparison)")
     parser.add_argument("--order", default="", help="with --against: comma-separated variants "
                         "or recipes to list first, in this order")
+    parser.add_argument("--only", default="", help="with --against: keep only these "
+                        "comma-separated variants (recipe=...) or recipes (algo=...)")
     args = parser.parse_args(argv)
     for d in args.dir:
         if not d.is_dir():
@@ -300,7 +306,8 @@ def main(argv: list[str] | None = None) -> None:
     if args.against is not None:
         try:
             path, table = make_comparison(args.dir, out, args.against, args.name,
-                                          tuple(filter(None, args.order.split(","))))
+                                          tuple(filter(None, args.order.split(","))),
+                                          tuple(filter(None, args.only.split(","))))
         except ValueError as err:
             parser.error(str(err))
         for target in args.inject:

@@ -100,11 +100,14 @@ def test_report_against_writes_injects_and_rejects(tmp_path, capsys):
     for seed, cells in enumerate((700.0, 720.0, 740.0)):
         _kept_run(main / f"{seed}_dgn", "dgn", "default", seed, cells)
         _kept_run(study / f"{seed}_dgn_ng", "dgn", "no_guide", seed, cells - 200)
+        _kept_run(main / f"{seed}_dqn", "dqn", "default", seed, cells)          # --only drops
+        _kept_run(study / f"{seed}_dqn_ng", "dqn", "no_guide", seed, cells)     # these two
     page = tmp_path / "page.md"
     page.write_text("intro\n<!-- attribution:start -->\nold\n<!-- attribution:end -->\nend\n")
     report_main([str(main), str(study), "--against", "recipe=default", "--name", "attribution",
-                 "--out", str(tmp_path / "out"), "--inject", str(page)])
+                 "--out", str(tmp_path / "out"), "--inject", str(page), "--only", "dgn"])
     text = page.read_text()
+    assert "| dqn |" not in text
     assert "old" not in text and "| dgn | no_guide | 3 | 520.0 ± 49.7 | **-200.0 ± " in text
     assert (tmp_path / "out" / "attribution.csv").read_text().startswith("algo,recipe,seeds")
     with pytest.raises(SystemExit):
