@@ -246,22 +246,32 @@ def test_export_cli_needs_checkpoint_and_out():
         export_checkpoint(cfg)
 
 
-def test_rescue_group_hops_by_hand():
-    """scripts/rescue_group_hops.py on a path 0-1-2-3-4 with 1 and 3 faulty (groups {0, 1, 2}
-    and {2, 3, 4} merge through 2) plus a lone faulty UAV 5 far away: diameters 4 and 0."""
+def _script(name: str):
+    """Import ``scripts/NAME.py`` (which imports its sibling scripts)."""
     import importlib.util
     import sys
 
     sys.path.insert(0, str(ROOT / "scripts"))
     try:
-        spec = importlib.util.spec_from_file_location("hops", ROOT / "scripts/rescue_group_hops.py")
-        hops = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(hops)
+        spec = importlib.util.spec_from_file_location(name, ROOT / f"scripts/{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
     finally:
         sys.path.remove(str(ROOT / "scripts"))
-    position = torch.tensor([[[0, 0], [4, 0], [8, 0], [12, 0], [16, 0], [29, 29]]])
+    return module
+
+
+# a path 0-1-2-3-4 (4 cells apart, comm range 4) with 1 and 3 faulty, and a lone faulty UAV 5
+PATH_POSITION = torch.tensor([[[0, 0], [4, 0], [8, 0], [12, 0], [16, 0], [29, 29]]])
+PATH_STATUS = torch.tensor([[True, False, True, False, True, False]])
+
+
+def test_rescue_group_hops_by_hand():
+    """scripts/rescue_group_hops.py on the path: groups {0, 1, 2} and {2, 3, 4} merge through 2,
+    the lone faulty UAV 5 is a group of its own: diameters 4 and 0."""
+    hops = _script("rescue_group_hops")
+    position, status = PATH_POSITION, PATH_STATUS
     adjacency = hops.adjacency_from(position, comm_d2=16)
-    status = torch.tensor([[True, False, True, False, True, False]])
     stats = hops.group_hops(adjacency, status)
     assert sorted(stats["diameter"].tolist()) == [0, 4]
     assert sorted(stats["size"].tolist()) == [1, 5]
@@ -269,3 +279,16 @@ def test_rescue_group_hops_by_hand():
     assert sorted(stats["eccentricity"].tolist()) == [0, 2, 3, 3, 4, 4]
     assert torch.equal(stats["eccentricity_inside"].sort().values,
                        stats["eccentricity"].sort().values)
+
+
+def test_mask_difference_by_hand():
+    """scripts/mask_difference.py on the path: the merged group {0..4} gives each of its rows
+    the whole group (rows 0 and 4 gain 3 links, rows 1-3 gain 2, none lose one); UAV 5's row is
+    itself in both masks."""
+    diff = _script("mask_difference")
+    adjacency = diff.adjacency_from(PATH_POSITION, comm_d2=16)
+    s = diff.mask_difference(adjacency, PATH_STATUS)
+    assert s["rows"] == pytest.approx(5 / 6) and s["steps"] == 1.0
+    assert s["rows_healthy"] == 1.0 and s["rows_faulty"] == pytest.approx(2 / 3)
+    assert s["added"] == pytest.approx(12 / 5) and s["dropped"] == 0.0
+    assert s["links"] == pytest.approx(14 / 6) and s["links_ergn"] == pytest.approx(26 / 6)
