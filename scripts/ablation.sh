@@ -32,7 +32,7 @@ if [ -z "${SKIP_TRAIN:-}" ]; then
 fi
 [ -n "${TRAIN_ONLY:-}" ] && exit 0
 export PY REUSE_EVAL
-ls -d "$SWEEP"/*_s*/ | xargs -P 2 -I{} bash scripts/select_and_evaluate.sh {}
+{ ls -d "$SWEEP"/*_s*/ 2>/dev/null || true; } | xargs -r -P 2 -I{} bash scripts/select_and_evaluate.sh {}
 for run in "$SWEEP"/*_s*/; do
   [ -f "$run/evaluation/summary.json" ] || continue
   PY=$PY bash scripts/keep_run.sh "$run" "docs/results/$STUDY/runs/$(basename "$run")"
