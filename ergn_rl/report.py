@@ -29,6 +29,7 @@ from ergn_rl.evaluation.compare import compare_groups, comparison_table, parse_a
 from ergn_rl.evaluation.plots import (
     plot_bars,
     plot_coverage_curves,
+    plot_differences,
     plot_training_curves,
     read_csv,
 )
@@ -166,6 +167,12 @@ def mean_curve(paths: list[Path], out: Path) -> Path:
     return out
 
 
+def _against_title(against: str) -> str:
+    field, value = parse_against(against)
+    return (f"each row against the same recipe's {value}" if field == "algo"
+            else f"each row against the same variant's recipe={value}")
+
+
 def make_comparison(roots: list[Path], out: Path, against: str, name: str,
                     order: tuple[str, ...] = (), only: tuple[str, ...] = ()) -> tuple[Path, str]:
     """Write ``out/NAME.md`` and ``out/NAME.csv``: the evaluated training runs under ``roots``
@@ -187,10 +194,13 @@ def make_comparison(roots: list[Path], out: Path, against: str, name: str,
         for r in rows:
             fh.write(",".join(f"{v:.3f}" if isinstance(v, float) else str(v)
                               for v in r.values()) + "\n")
+    figure = plot_differences(rows, (("coverage_final", "cells @ 200"), ("repaired", "repaired"),
+                                     ("healthy_100", "healthy @ 100")),
+                              out / f"{name}.png", _against_title(against))
     (out / f"{name}.md").write_text(
         f"# {name}: runs compared against {against}\n\nMean of per-seed means ± 95% CI; "
         "Δ: difference from the reference row, Welch 95% CI (bold: excludes 0).\n\n"
-        f"{table}\n")
+        f"{table}\n\n![{name}]({figure.name})\n")
     print(table)
     return out / f"{name}.md", table
 

@@ -110,6 +110,7 @@ def test_report_against_writes_injects_and_rejects(tmp_path, capsys):
     assert "| dqn |" not in text
     assert "old" not in text and "| dgn | no_guide | 3 | 520.0 ± 49.7 | **-200.0 ± " in text
     assert (tmp_path / "out" / "attribution.csv").read_text().startswith("algo,recipe,seeds")
+    assert (tmp_path / "out" / "attribution.png").stat().st_size > 0
     with pytest.raises(SystemExit):
         report_main([str(main), "--against", "seeds=3"])
     assert "--against must be recipe=NAME or algo=NAME" in capsys.readouterr().err

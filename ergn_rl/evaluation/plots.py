@@ -69,6 +69,31 @@ def plot_bars(values: dict[str, tuple[float, float]], out: str | Path, ylabel: s
     return _finish(fig, ax, out, "", ylabel, title, legend=False)
 
 
+def plot_differences(rows: list[dict], panels: tuple[tuple[str, str], ...], out: str | Path,
+                     title: str) -> Path:
+    """A forest plot of a comparison table (:func:`ergn_rl.evaluation.compare.compare_groups`):
+    per panel ``(key, label)`` one horizontal bar per non-reference row, its difference from the
+    reference with the 95% interval, and a line at zero."""
+    rows = [r for r in rows if not r["is_reference"]][::-1]
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 0.45 * len(rows) + 1.6),
+                             dpi=110, sharey=True, squeeze=False)
+    names = [f"{r['algo']} [{r['recipe']}]" for r in rows]
+    for ax, (key, label) in zip(axes[0], panels):
+        diffs = [r[f"{key}_diff"] for r in rows]
+        cis = [0 if r[f"{key}_diff_ci95"] != r[f"{key}_diff_ci95"] else r[f"{key}_diff_ci95"]
+               for r in rows]
+        ax.barh(names, diffs, xerr=cis, capsize=3, alpha=0.8,
+                color=["tab:red" if d < 0 else "tab:green" for d in diffs])
+        ax.axvline(0, color="black", lw=0.8)
+        ax.set_xlabel(f"Δ {label} (95% CI)")
+        ax.grid(alpha=0.3, axis="x")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+    return Path(out)
+
+
 def _finish(fig, ax, out, xlabel: str, ylabel: str, title: str, legend: bool = True) -> Path:
     """Label, grid, legend, save and close a figure."""
     ax.set_xlabel(xlabel)
