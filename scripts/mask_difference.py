@@ -13,10 +13,8 @@ are not in communication range (a merged group) or drops in-range UAVs that are 
 
 from __future__ import annotations
 
-from fault_diagnostic import load, policy_args  # sibling scripts (scripts/ is on sys.path)
-from rescue_group_hops import adjacency_from, live_columns
+from rescue_group_hops import live_graphs  # sibling (scripts/ is on sys.path)
 
-from ergn_rl.evaluation import rollout
 from ergn_rl.modules import plain_mask, rescue_mask
 
 
@@ -34,14 +32,9 @@ def mask_difference(adjacency, status) -> dict:
 
 
 def main() -> None:
-    args = policy_args(__doc__, episodes=100, seed=0)
-    policy, env = load(args.policy, args.episodes, args.seed)
-    cfg = env.base_env.config
-    traj, _ = rollout(policy, env)
-    live = live_columns(traj.get("coverage"), cfg.size ** 2)
-    position, status = traj.get("position")[live], traj.get("status")[live]
-    s = mask_difference(adjacency_from(position, cfg.comm_d2), status)
-    print(f"{args.policy}: {args.episodes} episodes, seed {args.seed}, {position.shape[0]} steps")
+    args, _, adjacency, status = live_graphs(__doc__)
+    s = mask_difference(adjacency, status)
+    print(f"{args.policy}: {args.episodes} episodes, seed {args.seed}, {adjacency.shape[0]} steps")
     print(f"mask rows that differ from DGN's: {s['rows']:.1%} of UAV-steps (healthy UAVs "
           f"{s['rows_healthy']:.1%}, faulty {s['rows_faulty']:.1%}); steps with any: "
           f"{s['steps']:.1%}")

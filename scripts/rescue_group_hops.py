@@ -87,18 +87,26 @@ def live_columns(coverage: torch.Tensor, cells: int) -> torch.Tensor:
     return live
 
 
-def main() -> None:
-    args = policy_args(__doc__, episodes=100, seed=0)
+def live_graphs(doc: str):
+    """The diagnostics' common start: parse the arguments, roll the policy out greedily and
+    return ``(args, scenario, adjacency [M, N, N], status [M, N])`` over the M live steps."""
+    args = policy_args(doc, episodes=100, seed=0)
     policy, env = load(args.policy, args.episodes, args.seed)
     cfg = env.base_env.config
     traj, _ = rollout(policy, env)
     live = live_columns(traj.get("coverage"), cfg.size ** 2)
     position, status = traj.get("position")[live], traj.get("status")[live]
-    stats = group_hops(adjacency_from(position, cfg.comm_d2), status)
+    return args, cfg, adjacency_from(position, cfg.comm_d2), status
+
+
+def main() -> None:
+    args, cfg, adjacency, status = live_graphs(__doc__)
+    steps = adjacency.shape[0]
+    stats = group_hops(adjacency, status)
     print(f"{args.policy}: {args.episodes} episodes, seed {args.seed}, L={cfg.size} "
-          f"N={cfg.uavs} comm_range={cfg.comm_range:g}, {position.shape[0]} steps")
+          f"N={cfg.uavs} comm_range={cfg.comm_range:g}, {steps} steps")
     print(f"UAV-steps in a rescue group: {stats['member_share']:.1%}; rescue groups: "
-          f"{stats['size'].numel()} ({stats['size'].numel() / position.shape[0]:.2f} per step)")
+          f"{stats['size'].numel()} ({stats['size'].numel() / steps:.2f} per step)")
     print(f"group size: mean {stats['size'].float().mean():.2f}, max {int(stats['size'].max())}; "
           f"groups merged from several faulty UAVs: {(stats['faulty'] > 1).float().mean():.1%}")
     print("group hop diameter, groups: " + histogram(stats["diameter"], stats["diameter_inside"]))

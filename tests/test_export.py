@@ -286,7 +286,7 @@ def test_mask_difference_by_hand():
     the whole group (rows 0 and 4 gain 3 links, rows 1-3 gain 2, none lose one); UAV 5's row is
     itself in both masks."""
     diff = _script("mask_difference")
-    adjacency = diff.adjacency_from(PATH_POSITION, comm_d2=16)
+    adjacency = _script("rescue_group_hops").adjacency_from(PATH_POSITION, comm_d2=16)
     s = diff.mask_difference(adjacency, PATH_STATUS)
     assert s["rows"] == pytest.approx(5 / 6) and s["steps"] == 1.0
     assert s["rows_healthy"] == 1.0 and s["rows_faulty"] == pytest.approx(2 / 3)
