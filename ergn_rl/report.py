@@ -25,7 +25,7 @@ from pathlib import Path
 
 import yaml
 
-from ergn_rl.evaluation.compare import compare_groups, comparison_table, parse_against, split_label
+from ergn_rl.evaluation.compare import compare_groups, comparison_table, parse_against
 from ergn_rl.evaluation.plots import (
     plot_bars,
     plot_coverage_curves,
@@ -167,6 +167,17 @@ def mean_curve(paths: list[Path], out: Path) -> Path:
     return out
 
 
+def write_csv(rows: list[dict], path: Path) -> None:
+    """One line per row dict (the first row's keys as the header; floats to 3 decimals); an
+    empty file for no rows."""
+    with open(path, "w") as fh:
+        if rows:
+            fh.write(",".join(rows[0]) + "\n")
+            for r in rows:
+                fh.write(",".join(f"{v:.3f}" if isinstance(v, float) else str(v)
+                                  for v in r.values()) + "\n")
+
+
 def _against_title(against: str) -> str:
     field, value = parse_against(against)
     return (f"each row against the same recipe's {value}" if field == "algo"
@@ -180,20 +191,14 @@ def make_comparison(roots: list[Path], out: Path, against: str, name: str,
     ``only``: keep these variants (``against=recipe=...``) or recipes (``against=algo=...``)."""
     training, _ = find_runs(roots)
     groups = {k: [r["eval"] for r in v if r.get("eval")] for k, v in training.items()}
-    field, _ = parse_against(against)
-    groups = {k: v for k, v in groups.items() if v and (
-        not only or split_label(k)[0 if field == "recipe" else 1] in only)}
-    rows = compare_groups(groups, against, order=order)
+    rows = compare_groups({k: v for k, v in groups.items() if v}, against, order=order,
+                          only=only)
     if not rows:
         raise FileNotFoundError(f"no evaluated runs with a {against} reference under "
                                 f"{', '.join(map(str, roots))}")
     out.mkdir(parents=True, exist_ok=True)
     table = comparison_table(rows)
-    with open(out / f"{name}.csv", "w") as fh:
-        fh.write(",".join(rows[0]) + "\n")
-        for r in rows:
-            fh.write(",".join(f"{v:.3f}" if isinstance(v, float) else str(v)
-                              for v in r.values()) + "\n")
+    write_csv(rows, out / f"{name}.csv")
     figure = plot_differences(rows, (("coverage_final", "cells @ 200"), ("repaired", "repaired"),
                                      ("healthy_100", "healthy @ 100")),
                               out / f"{name}.png", _against_title(against))
@@ -253,12 +258,7 @@ def make_report(root: Path | list[Path], out: Path) -> tuple[Path, dict[str, str
     if bars:
         figures.append(plot_bars({k: bars[k] for k in order if k in bars}, out / "repaired.png",
             "repaired UAVs per episode", "Repairs per episode (Fig. 12)"))
-    with open(out / "results.csv", "w") as fh:
-        if rows:
-            fh.write(",".join(rows[0]) + "\n")
-            for r in rows:
-                fh.write(",".join(f"{v:.3f}" if isinstance(v, float) else str(v)
-                                  for v in r.values()) + "\n")
+    write_csv(rows, out / "results.csv")
     seeds = build_seed_table(training) if training else ""
     md = [f"# Results from `{where}`", "", "Mean of per-seed evaluation means ± 95% CI "
           "(Student t across seeds; a single run shows its mean).", "", table, ""]

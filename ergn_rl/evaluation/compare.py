@@ -48,28 +48,30 @@ def _values(evals: list[dict], key: str) -> list[float]:
 
 def compare_groups(groups: dict[str, list[dict]], against: str,
                    keys: tuple[str, ...] = tuple(k for k, _ in COLUMNS),
-                   order: tuple[str, ...] = ()) -> list[dict]:
+                   order: tuple[str, ...] = (), only: tuple[str, ...] = ()) -> list[dict]:
     """One dict per group that has a reference group: ``algo, recipe, seeds, is_reference`` and
     per key ``KEY_mean, KEY_ci95, KEY_diff, KEY_diff_ci95`` (differences NaN on reference rows).
 
-    Rows are ordered by the grouping field (``order`` first, then by name), the reference first
-    within each block; a block holding only its reference is dropped."""
+    A *block* shares the field that is not compared: the variant for ``recipe=...``, the recipe
+    for ``algo=...``. Blocks are ordered by ``order`` first, then by name, the reference first
+    within each; a block holding only its reference is dropped, and with ``only`` every block
+    not named in it."""
     field, ref = parse_against(against)
+    side = 0 if field == "recipe" else 1  # index of the block's name in (algo, recipe)
     parsed = {label: split_label(label) for label in groups}
-    block = (lambda a, r: a) if field == "recipe" else (lambda a, r: r)
-    member = (lambda a, r: r) if field == "recipe" else (lambda a, r: a)
     rank = {name: i for i, name in enumerate(order)}
     blocks: dict[str, list[str]] = {}
-    for label, (algo, recipe) in parsed.items():
-        blocks.setdefault(block(algo, recipe), []).append(label)
+    for label, pair in parsed.items():
+        if not only or pair[side] in only:
+            blocks.setdefault(pair[side], []).append(label)
     rows = []
     for name in sorted(blocks, key=lambda b: (rank.get(b, len(rank)), b)):
         labels = blocks[name]
-        ref_label = next((lab for lab in labels if member(*parsed[lab]) == ref), None)
+        ref_label = next((lab for lab in labels if parsed[lab][1 - side] == ref), None)
         if ref_label is None or len(labels) < 2:
             continue
         others = sorted((lab for lab in labels if lab != ref_label),
-                        key=lambda lab: (rank.get(member(*parsed[lab]), len(rank)), lab))
+                        key=lambda lab: (rank.get(parsed[lab][1 - side], len(rank)), lab))
         for label in [ref_label, *others]:
             algo, recipe = parsed[label]
             row = {"algo": algo, "recipe": recipe, "seeds": len(groups[label]),
