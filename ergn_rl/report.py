@@ -312,19 +312,26 @@ def main(argv: list[str] | None = None) -> None:
     for d in args.dir:
         if not d.is_dir():
             parser.error(f"not a directory: {d}")
-    out = args.out or args.dir[0] / "report"
     if args.against is not None:
         try:
+            parse_against(args.against)  # a bad reference fails before any work
+        except ValueError as err:
+            parser.error(str(err))
+    out = args.out or args.dir[0] / "report"
+    try:
+        if args.against is not None:
             path, table = make_comparison(args.dir, out, args.against, args.name,
                                           tuple(filter(None, args.order.split(","))),
                                           tuple(filter(None, args.only.split(","))))
-        except ValueError as err:
-            parser.error(str(err))
+        else:
+            path, tables = make_report(args.dir, out)
+    except FileNotFoundError as err:  # nothing to report under the folders given
+        parser.error(str(err))
+    if args.against is not None:
         for target in args.inject:
             inject(table, target, name=args.name)
         print(f"comparison written to {path}")
         return
-    path, tables = make_report(args.dir, out)
     for target in args.inject:
         inject(tables["results"], target)
         if tables["seeds"]:  # optional <!-- seeds:start/end --> markers: the per-seed table

@@ -114,3 +114,7 @@ def test_report_against_writes_injects_and_rejects(tmp_path, capsys):
     with pytest.raises(SystemExit):
         report_main([str(main), "--against", "seeds=3"])
     assert "--against must be recipe=NAME or algo=NAME" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(SystemExit):
+        report_main([str(tmp_path / "empty"), "--against", "recipe=default"])
+    assert "no evaluated runs with a recipe=default reference" in capsys.readouterr().err
