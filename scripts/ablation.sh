@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The attribution study of docs/results.md: each recipe x variant x seed at the paper's scale
-# (800,000 world-steps), two runs at a time with one thread each, into their own sweep folder
+# (800,000 world-steps), two runs at a time with one thread each (scripts/queue.sh: run again,
+# it trains only the runs that have not finished), into their own sweep folder
 # (not docs/results/runs/, which holds the main table's runs only); then selection and
 # evaluation as for the main table, each run's small artifacts under docs/results/STUDY/runs
 # (STUDY: the folder's name), and the comparison table, injected into docs/results.md.
@@ -25,10 +26,13 @@ ONLY=${ONLY:-$ALGOS}
 ORDER=${ORDER:-default,$RECIPES,paper_obs,paper}
 REPORT_DIRS=${REPORT_DIRS:-docs/results/runs docs/results/$STUDY/runs docs/results/paper_information/runs}
 
-if [ -z "${SKIP_TRAIN:-}" ]; then
-  $PY -m ergn_rl.train -m hydra/launcher=local hydra.launcher.n_jobs=2 threads=1 \
-    recipe="$RECIPES" seed="$SEEDS" algo="$ALGOS" loop.total_frames="$FRAMES" eval.episodes=0 \
-    loop.progress=lines hydra.sweep.dir="$SWEEP" $ARGS
+if [ -z "${SKIP_TRAIN:-}" ]; then   # one job per run, recipe by recipe: SWEEP/q_ALGO_RECIPE_sSEED
+  jobs=$(mktemp)
+  for r in ${RECIPES//,/ }; do for s in ${SEEDS//,/ }; do for a in ${ALGOS//,/ }; do
+    echo "q_${a}_${r}_s${s} algo=$a recipe=$r seed=$s loop.total_frames=$FRAMES $ARGS"
+  done; done; done > "$jobs"
+  PY=$PY bash scripts/queue.sh "$jobs" "$SWEEP" 2
+  rm -f "$jobs"
 fi
 [ -n "${TRAIN_ONLY:-}" ] && exit 0
 export PY REUSE_EVAL

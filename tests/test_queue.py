@@ -1,0 +1,53 @@
+"""scripts/queue.sh, the studies' resumable job queue: every job trained once, a finished run
+never again, an unfinished one moved aside and trained from scratch, bad input one line."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+from .conftest import ROOT, TINY
+
+ARGS = " ".join(a for a in TINY if not a.startswith(("eval.episodes", "threads", "loop.progress")))
+
+
+def _queue(*args: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PY": sys.executable, "OMP_NUM_THREADS": "1", "WANDB_MODE": "offline"}
+    return subprocess.run(["bash", str(ROOT / "scripts/queue.sh"), *args], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_queue_trains_each_job_once_and_resumes(tmp_path):
+    jobs, sweep = tmp_path / "jobs.txt", tmp_path / "sweep"
+    jobs.write_text(f"a_s0 algo=dqn seed=0 {ARGS}\n\nb_s1 algo=dqn seed=1 {ARGS}\n")
+    (sweep / "b_s1").mkdir(parents=True)
+    (sweep / "b_s1" / "metrics.csv").write_text("an interrupted run\n")
+
+    first = _queue(str(jobs), str(sweep))
+    assert first.returncode == 0, first.stdout + first.stderr
+    assert first.stdout.count(" train ") == 2 and first.stdout.count(" done ") == 2
+    for name in ("a_s0", "b_s1"):
+        assert (sweep / name / "checkpoints" / "final.pt").is_file()
+        assert "eval.episodes=0" in (sweep / name / ".hydra" / "overrides.yaml").read_text()
+    aside = [p for p in sweep.iterdir() if p.name.startswith("b_s1.unfinished.")]
+    assert len(aside) == 1 and (aside[0] / "metrics.csv").read_text() == "an interrupted run\n"
+
+    stamp = (sweep / "a_s0" / "checkpoints" / "final.pt").stat().st_mtime_ns
+    again = _queue(str(jobs), str(sweep), "1")
+    assert again.returncode == 0 and " train " not in again.stdout
+    assert (sweep / "a_s0" / "checkpoints" / "final.pt").stat().st_mtime_ns == stamp
+
+
+def test_queue_reports_a_failed_run(tmp_path):
+    jobs = tmp_path / "jobs.txt"
+    jobs.write_text(f"bad algo=dqn seed=0 loop.total_frames=-1 {ARGS}\n".replace(
+        "loop.total_frames=1600 ", ""))
+    proc = _queue(str(jobs), str(tmp_path / "sweep"))
+    assert proc.returncode == 1 and "FAILED bad" in proc.stdout
+    assert "loop.total_frames" in (tmp_path / "sweep" / "bad.log").read_text()
+
+
+def test_queue_bad_input_is_one_line(tmp_path):
+    proc = _queue(str(tmp_path / "missing.txt"), str(tmp_path / "sweep"))
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "usage" in proc.stderr
