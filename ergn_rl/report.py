@@ -25,7 +25,7 @@ from pathlib import Path
 
 import yaml
 
-from ergn_rl.evaluation.compare import compare_groups, comparison_table, parse_against
+from ergn_rl.evaluation.compare import compare_groups, comparison_table, parse_against, split_label
 from ergn_rl.evaluation.plots import (
     plot_bars,
     plot_coverage_curves,
@@ -129,15 +129,18 @@ def build_table(training: dict, eval_only: dict) -> tuple[str, list[dict]]:
     return "\n".join(lines), rows
 
 
-def build_seed_table(training: dict) -> str:
+def build_seed_table(training: dict, names: list[str] | None = None) -> str:
     """Per-seed cells at the last step / repairs of each run's evaluated checkpoint, with the
-    last checkpoint's cells beside it when ``evaluation_final/`` exists."""
-    runs = {k: sorted((r for r in v if r.get("eval")), key=lambda r: r["seed"])
-            for k, v in training.items()}
+    last checkpoint's cells beside it when ``evaluation_final/`` exists; one row per group of
+    ``names`` in that order (default: every group, in the main table's order)."""
+    if names is None:
+        names = sorted(training, key=lambda k: ORDER.index(k) if k in ORDER else 99)
+    runs = {k: sorted((r for r in training[k] if r.get("eval")), key=lambda r: r["seed"])
+            for k in names}
     seeds = sorted({r["seed"] for v in runs.values() for r in v})
     lines = ["| variant | " + " | ".join(f"seed {s}" for s in seeds) + " |",
              "|---|" + "---|" * len(seeds)]
-    for name in sorted(runs, key=lambda k: ORDER.index(k) if k in ORDER else 99):
+    for name in names:
         by_seed = {r["seed"]: r for r in runs[name]}
         cells = []
         for seed in seeds:
@@ -185,9 +188,11 @@ def _against_title(against: str) -> str:
 
 
 def make_comparison(roots: list[Path], out: Path, against: str, name: str,
-                    order: tuple[str, ...] = (), only: tuple[str, ...] = ()) -> tuple[Path, str]:
+                    order: tuple[str, ...] = (), only: tuple[str, ...] = ()
+                    ) -> tuple[Path, dict[str, str]]:
     """Write ``out/NAME.md`` and ``out/NAME.csv``: the evaluated training runs under ``roots``
-    compared ``against`` a reference recipe or variant; return ``(md path, markdown table)``.
+    compared ``against`` a reference recipe or variant; return ``(md path, {"table": markdown
+    table, "seeds": per-seed table of the same rows})``.
     ``only``: keep these variants (``against=recipe=...``) or recipes (``against=algo=...``)."""
     training, _ = find_runs(roots)
     groups = {k: [r["eval"] for r in v if r.get("eval")] for k, v in training.items()}
@@ -202,12 +207,15 @@ def make_comparison(roots: list[Path], out: Path, against: str, name: str,
     figure = plot_differences(rows, (("coverage_final", "cells @ 200"), ("repaired", "repaired"),
                                      ("healthy_100", "healthy @ 100")),
                               out / f"{name}.png", _against_title(against))
+    label = {split_label(k): k for k in training}
+    seeds = build_seed_table(training, [label[r["algo"], r["recipe"]] for r in rows])
     (out / f"{name}.md").write_text(
         f"# {name}: runs compared against {against}\n\nMean of per-seed means ± 95% CI; "
         "Δ: difference from the reference row, Welch 95% CI (bold: excludes 0).\n\n"
-        f"{table}\n\n![{name}]({figure.name})\n")
+        f"{table}\n\n![{name}]({figure.name})\n\nPer seed: cells at the last step / "
+        f"repairs (and of the last checkpoint, where kept).\n\n{seeds}\n")
     print(table)
-    return out / f"{name}.md", table
+    return out / f"{name}.md", {"table": table, "seeds": seeds}
 
 
 def make_report(root: Path | list[Path], out: Path) -> tuple[Path, dict[str, str]]:
@@ -303,7 +311,8 @@ def main(argv: list[str] | None = None) -> None:
                         help="write a comparison table against this reference instead")
     parser.add_argument("--name", default="comparison",
                         help="with --against: the file name and the <!-- NAME:start/end --> "
-                             "markers to inject into (default: comparison)")
+                             "markers to inject into, and the optional <!-- NAME_seeds:start/end"
+                             " --> ones for the per-seed table (default: comparison)")
     parser.add_argument("--order", default="", help="with --against: comma-separated variants "
                         "or recipes to list first, in this order")
     parser.add_argument("--only", default="", help="with --against: keep only these "
@@ -320,7 +329,7 @@ def main(argv: list[str] | None = None) -> None:
     out = args.out or args.dir[0] / "report"
     try:
         if args.against is not None:
-            path, table = make_comparison(args.dir, out, args.against, args.name,
+            path, tables = make_comparison(args.dir, out, args.against, args.name,
                                           tuple(filter(None, args.order.split(","))),
                                           tuple(filter(None, args.only.split(","))))
         else:
@@ -329,7 +338,9 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(str(err))
     if args.against is not None:
         for target in args.inject:
-            inject(table, target, name=args.name)
+            inject(tables["table"], target, name=args.name)
+            # optional <!-- NAME_seeds:start/end --> markers: the per-seed table
+            inject(tables["seeds"], target, name=f"{args.name}_seeds", required=False)
         print(f"comparison written to {path}")
         return
     for target in args.inject:

@@ -103,12 +103,15 @@ def test_report_against_writes_injects_and_rejects(tmp_path, capsys):
         _kept_run(main / f"{seed}_dqn", "dqn", "default", seed, cells)          # --only drops
         _kept_run(study / f"{seed}_dqn_ng", "dqn", "no_guide", seed, cells)     # these two
     page = tmp_path / "page.md"
-    page.write_text("intro\n<!-- attribution:start -->\nold\n<!-- attribution:end -->\nend\n")
+    page.write_text("intro\n<!-- attribution:start -->\nold\n<!-- attribution:end -->\n"
+                    "<!-- attribution_seeds:start -->\nold\n<!-- attribution_seeds:end -->\n")
     report_main([str(main), str(study), "--against", "recipe=default", "--name", "attribution",
                  "--out", str(tmp_path / "out"), "--inject", str(page), "--only", "dgn"])
     text = page.read_text()
     assert "| dqn |" not in text
     assert "old" not in text and "| dgn | no_guide | 3 | 520.0 ± 49.7 | **-200.0 ± " in text
+    assert "| variant | seed 0 | seed 1 | seed 2 |" in text   # the per-seed table, same rows
+    assert "| dgn | 700 / 70.0 | 720 / 70.0 | 740 / 70.0 |\n| dgn [no_guide] | 500 / 70.0 |" in text
     assert (tmp_path / "out" / "attribution.csv").read_text().startswith("algo,recipe,seeds")
     assert (tmp_path / "out" / "attribution.png").stat().st_size > 0
     with pytest.raises(SystemExit):
