@@ -191,8 +191,8 @@ def make_comparison(roots: list[Path], out: Path, against: str, name: str,
                     order: tuple[str, ...] = (), only: tuple[str, ...] = ()
                     ) -> tuple[Path, dict[str, str]]:
     """Write ``out/NAME.md`` and ``out/NAME.csv``: the evaluated training runs under ``roots``
-    compared ``against`` a reference recipe or variant; return ``(md path, {"table": markdown
-    table, "seeds": per-seed table of the same rows})``.
+    compared ``against`` a reference recipe or variant; return ``(md path, {"results": markdown
+    table, "seeds": per-seed table of the same rows})``, as :func:`make_report` does.
     ``only``: keep these variants (``against=recipe=...``) or recipes (``against=algo=...``)."""
     training, _ = find_runs(roots)
     groups = {k: [r["eval"] for r in v if r.get("eval")] for k, v in training.items()}
@@ -215,7 +215,7 @@ def make_comparison(roots: list[Path], out: Path, against: str, name: str,
         f"{table}\n\n![{name}]({figure.name})\n\nPer seed: cells at the last step / "
         f"repairs (and of the last checkpoint, where kept).\n\n{seeds}\n")
     print(table)
-    return out / f"{name}.md", {"table": table, "seeds": seeds}
+    return out / f"{name}.md", {"results": table, "seeds": seeds}
 
 
 def make_report(root: Path | list[Path], out: Path) -> tuple[Path, dict[str, str]]:
@@ -336,18 +336,13 @@ def main(argv: list[str] | None = None) -> None:
             path, tables = make_report(args.dir, out)
     except FileNotFoundError as err:  # nothing to report under the folders given
         parser.error(str(err))
-    if args.against is not None:
-        for target in args.inject:
-            inject(tables["table"], target, name=args.name)
-            # optional <!-- NAME_seeds:start/end --> markers: the per-seed table
-            inject(tables["seeds"], target, name=f"{args.name}_seeds", required=False)
-        print(f"comparison written to {path}")
-        return
+    comparing = args.against is not None
+    names = (args.name, f"{args.name}_seeds") if comparing else ("results", "seeds")
     for target in args.inject:
-        inject(tables["results"], target)
-        if tables["seeds"]:  # optional <!-- seeds:start/end --> markers: the per-seed table
-            inject(tables["seeds"], target, name="seeds", required=False)
-    print(f"report written to {path}")
+        inject(tables["results"], target, name=names[0])
+        if tables["seeds"]:  # optional <!-- NAME_seeds / seeds:start/end --> markers
+            inject(tables["seeds"], target, name=names[1], required=False)
+    print(f"{'comparison' if comparing else 'report'} written to {path}")
 
 
 if __name__ == "__main__":
