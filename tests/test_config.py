@@ -28,6 +28,7 @@ ABLATIONS = {  # recipe -> the fields it changes from recipe=default
     "no_beacons": {"env.beacon_radius": 0},
     "no_sensors": {"env.frontier_sensors": False},
     "no_near_offsets": {"env.near_offsets": False},
+    "guide_margin": {"td.margin_coef": 1.0},
     "paper_obs": {"env.frontier_sensors": False, "env.near_offsets": False,
                   "env.beacon_radius": 0},
 }

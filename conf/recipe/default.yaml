@@ -24,6 +24,8 @@ td:                        # the TD target and the target network
   target_update: soft      # soft (Polyak, tau) | hard (copy every hard_update_interval updates)
   tau: 0.005               # soft update rate
   hard_update_interval: 200  # updates between hard target copies (with target_update=hard)
+  margin_coef: 0.0         # weight of a large-margin term toward the guide's actions (0: off; recipe guide_margin)
+  margin: 0.8              # that term's margin (DQfD's 0.8), with margin_coef > 0
 
 reward:                    # the TD target's reward; the environment's reward is logged unchanged
   scale: 0.1               # every term is multiplied by this

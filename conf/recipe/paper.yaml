@@ -26,6 +26,8 @@ td:
   target_update: hard      # Algorithm 1 line 29: "from time to time copy weights into the target"
   tau: 0.005               # unused with target_update=hard
   hard_update_interval: 200  # open: updates between copies
+  margin_coef: 0.0         # weight of a large-margin term toward the guide's actions (0: off; recipe guide_margin)
+  margin: 0.8              # that term's margin (DQfD's 0.8), with margin_coef > 0
 
 reward:
   scale: 0.1               # open: a constant factor (the target's scale only, not its shape)

@@ -123,6 +123,8 @@ FIELDS: dict[str, Field] = {
     "td.target_update": one_of("soft", "hard"),
     "td.tau": number_in(0, 1, low_open=True),
     "td.hard_update_interval": int_at_least(1),
+    "td.margin_coef": non_negative(),
+    "td.margin": non_negative(),
     "reward.scale": positive(),
     "reward.team": number_in(0, 1),
     "reward.rescuer_bonus": non_negative(),
@@ -218,6 +220,17 @@ def _check_sequences(cfg: DictConfig) -> None:
           f"seq_len={seq_len})")
 
 
+def _check_margin(cfg: DictConfig) -> None:
+    """The large-margin term learns the frontier guide's actions on single transitions."""
+    if cfg.td.margin_coef == 0:
+        return
+    check(cfg.explore.guide == "frontier", "explore.guide", cfg.explore.guide,
+          f"frontier when td.margin_coef > 0 (the margin term learns the guide's actions; "
+          f"td.margin_coef={cfg.td.margin_coef})")
+    check(cfg.replay.seq_len == 1, "replay.seq_len", cfg.replay.seq_len,
+          f"1 when td.margin_coef > 0 (td.margin_coef={cfg.td.margin_coef})")
+
+
 def _check_optional_backends(cfg: DictConfig) -> None:
     if cfg.logger.backend == "tensorboard":
         check(importlib.util.find_spec("tensorboard") is not None, "logger.backend",
@@ -242,7 +255,8 @@ def check_prioritized_available() -> None:
         ) from None
 
 
-CROSS_CHECKS = (_check_heads, _check_epsilon, _check_sequences, _check_optional_backends)
+CROSS_CHECKS = (_check_heads, _check_epsilon, _check_sequences, _check_margin,
+                _check_optional_backends)
 
 
 def validate_config(cfg: DictConfig) -> None:

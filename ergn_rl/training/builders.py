@@ -5,7 +5,7 @@ so a worker process (``MultiSyncCollector``) or another project can rebuild the 
 |--------------------|------------------|-----------------------------------------------------|
 | make_exploration   | ``explore``        | ``EGreedyModule`` or the guided one, after the actor  |
 | epsilon_at         | ``explore, loop``  | epsilon for a frame count                           |
-| make_loss          | ``td``             | fused ``DQNLoss`` on the agents' keys + target updater |
+| make_loss          | ``td``             | fused ``DQNLoss`` (+ margin term) on the agents' keys + target updater |
 | make_postproc      | ``reward, env``    | per-agent done flags, then the shaped TD reward     |
 | make_collector     | ``collector``      | ``Collector`` / ``MultiSyncCollector`` / Ray          |
 """
@@ -31,19 +31,22 @@ from ergn_rl.envs.keys import (
 )
 from ergn_rl.policies.scripted import FrontierExplorer
 from ergn_rl.training.agent_done import AgentDone, Postproc
-from ergn_rl.training.exploration import GuidedEGreedy
+from ergn_rl.training.exploration import GUIDE_ACTION, GuidedEGreedy
 from ergn_rl.training.fused_loss import ForeachSoftUpdate, FusedDQNLoss
 from ergn_rl.training.n_step import STEPS_KEY
 from ergn_rl.training.reward import TrainingReward
 
 
-def make_exploration(actor, action_spec, explore: DictConfig, device) -> tuple:
+def make_exploration(actor, action_spec, explore: DictConfig, device,
+                     record_guide: bool = False) -> tuple:
     """``actor`` followed by epsilon-greedy; returns ``(explore_policy, egreedy)``.
-    Epsilon is set by the loop from the frame count (:func:`epsilon_at`)."""
+    Epsilon is set by the loop from the frame count (:func:`epsilon_at`). ``record_guide``
+    (with ``guide=frontier``): the guide's action for every UAV goes to ``GUIDE_ACTION``."""
     if explore.guide == "frontier":
         egreedy = GuidedEGreedy(FrontierExplorer(), float(explore.eps_init),
                                 uniform=float(explore.guide_uniform), action_key=ACTION,
-                                device=device)
+                                device=device,
+                                record_key=GUIDE_ACTION if record_guide else None)
     else:
         egreedy = EGreedyModule(action_spec, eps_init=float(explore.eps_init),
                                 eps_end=float(explore.eps_end),
@@ -66,9 +69,12 @@ def epsilon_at(frames: int, explore: DictConfig, init_random_frames: int) -> flo
 def make_loss(actor, td: DictConfig) -> tuple[FusedDQNLoss, ForeachSoftUpdate | HardUpdate]:
     """TorchRL's ``DQNLoss`` (as :class:`FusedDQNLoss`: the same losses and gradients, bit for
     bit, with the duplicated work of an update taken out) wired to the agents' keys, plus its
-    target-network updater."""
+    target-network updater; ``td.margin_coef > 0`` adds the large-margin term toward the
+    recorded guide actions."""
     loss = FusedDQNLoss(actor, loss_function=td.loss, delay_value=True,
-                        double_dqn=bool(td.double_dqn), action_space="categorical")
+                        double_dqn=bool(td.double_dqn), action_space="categorical",
+                        margin_coef=float(td.margin_coef), margin=float(td.margin),
+                        guide_action_key=GUIDE_ACTION)
     loss.set_keys(action=ACTION, action_value=ACTION_VALUE, value=CHOSEN_ACTION_VALUE,
                   reward=TRAIN_REWARD, done=AGENT_DONE, terminated=AGENT_TERMINATED)
     loss.make_value_estimator(gamma=float(td.gamma))

@@ -26,7 +26,7 @@ from tensordict import TensorDictBase
 
 from ergn_rl.config import resolve_device
 from ergn_rl.envs import UAVExplorationEnv, make_env, scenario_fields
-from ergn_rl.envs.keys import CHOSEN_ACTION_VALUE, EPISODE_RETURN
+from ergn_rl.envs.keys import ACTION, CHOSEN_ACTION_VALUE, EPISODE_RETURN
 from ergn_rl.evaluation import evaluate_policy
 from ergn_rl.evaluation.outputs import save_eval_outputs
 from ergn_rl.policies import make_qvalue_actor, make_value_net_from_cfg, value_net_primers
@@ -34,6 +34,7 @@ from ergn_rl.policies.checkpoint import save_checkpoint
 from ergn_rl.training import builders as B
 from ergn_rl.training import replay as R
 from ergn_rl.training.checkpoints import Counters, next_multiple, restore, training_payload
+from ergn_rl.training.exploration import GUIDE_ACTION
 from ergn_rl.training.n_step import n_step_returns
 from ergn_rl.training.progress import MetricsCSV, Progress, make_logger
 
@@ -68,6 +69,7 @@ class Experiment:
         self.start_frames = self.counters.frames
         self.collect_s = self.update_s = 0.0
         self.last_loss, self.row = float("nan"), {}
+        self.last_margin, self.margins = float("nan"), []
 
     # --- build ----------------------------------------------------------------------------
     def _build_learner(self, probe: UAVExplorationEnv) -> None:
@@ -76,8 +78,9 @@ class Experiment:
         self.primers = tuple(value_net_primers(self.value_net, probe.n_agents))
         action_spec = probe.full_action_spec_unbatched.to(device)
         self.actor = make_qvalue_actor(self.value_net, action_spec)
-        self.explore_policy, self.egreedy = B.make_exploration(self.actor, action_spec,
-                                                               cfg.explore, device)
+        self.learn_guide = float(cfg.td.margin_coef) > 0
+        self.explore_policy, self.egreedy = B.make_exploration(
+            self.actor, action_spec, cfg.explore, device, record_guide=self.learn_guide)
         self.loss_module, self.target_updater = B.make_loss(self.actor, cfg.td)
         self.optimizer = torch.optim.Adam(self.loss_module.parameters(), lr=float(cfg.optim.lr))
         self.postproc = B.make_postproc(cfg.reward, cfg.env)
@@ -86,6 +89,8 @@ class Experiment:
             R.use_sequence_training(self.value_net)
         self.burn_in = int(cfg.replay.burn_in) if self.seq_len > 1 else 0
         self.keys = R.transition_keys(self.value_net, sequences=self.seq_len > 1)
+        if self.learn_guide:
+            self.keys.append(GUIDE_ACTION)
 
     def build_data(self) -> None:
         """The collector and the replay buffer (sized from one real transition)."""
@@ -109,6 +114,8 @@ class Experiment:
         with torch.no_grad():
             batch = self.postproc(env.rollout(1, self.actor, auto_reset=True))
         env.close()
+        if self.learn_guide:  # what the explore policy adds (sized only: no guide call)
+            batch.set(GUIDE_ACTION, torch.zeros_like(batch.get(ACTION)))
         if self.seq_len > 1:
             batch.set(R.TRAJ_IDS, torch.zeros(batch.shape, dtype=torch.long))
         td = self.cfg.td
@@ -140,6 +147,9 @@ class Experiment:
         if len(self.buffer) >= max(cfg.loop.init_random_frames, cfg.replay.batch_size):
             losses = [self.gradient_step() for _ in range(int(cfg.loop.updates_per_batch))]
             self.last_loss = torch.stack(losses).mean().item()
+            if self.learn_guide:
+                self.last_margin = torch.stack(self.margins).mean().item()
+                self.margins.clear()
         self.follow_schedules()
         if cfg.collector.kind != "sync":
             self.collector.update_policy_weights_()
@@ -150,7 +160,10 @@ class Experiment:
         if self.seq_len > 1:  # [n_slices, seq_len]: the LSTM runs along the slices
             sample = sample.reshape(-1, self.burn_in + self.seq_len)
             sample = R.refresh_recurrent_state(self.value_net, sample, self.burn_in)
-        loss = self.loss_module(sample)["loss"]
+        out = self.loss_module(sample)
+        loss = out["loss"]
+        if self.learn_guide:
+            self.margins.append(out["loss_margin"].detach())
         if not torch.isfinite(loss):
             raise NonFiniteLossError(
                 f"loss became {loss.item()} at {self.counters.frames} frames (update "
@@ -176,6 +189,8 @@ class Experiment:
                     "fps": (self.counters.frames - self.start_frames) / max(elapsed, 1e-9),
                     "collect_s": self.collect_s, "update_s": self.update_s,
                     "elapsed_s": elapsed}
+        if self.learn_guide:
+            self.row["loss_margin"] = self.last_margin
         if self.counters.iteration % self.cfg.loop.log_every == 0 or force:
             self.metrics_csv.write(self.row)
             if self.logger is not None:

@@ -113,7 +113,8 @@ from ergn_rl.modules import (
     rescue_mask,
 )
 
-__all__ = ["FusedDQNLoss", "ForeachSoftUpdate", "NEXT_STATE_MODES", "dqn_loss_like"]
+__all__ = ["FusedDQNLoss", "ForeachSoftUpdate", "NEXT_STATE_MODES", "dqn_loss_like",
+           "large_margin"]
 
 NEXT_STATE_MODES = ("recomputed", "stored")
 
@@ -302,11 +303,21 @@ class FusedDQNLoss(DQNLoss):
             ``DQNLoss``'s bit for bit. ``False``: the LSTM step as ``torch.lstm_cell`` and the
             attention as an explicit masked softmax, equal to float32 rounding (about 1e-7
             relative) and faster on CPU.
+        margin_coef: weight of a large-margin term toward a guide's actions (DQfD, Hester et
+            al. 2018, eq. 2), added to the TD loss: the mean over transitions and agents of
+            ``max_a [Q(s, a) + margin * (a != a_G)] - Q(s, a_G)``, ``a_G`` read at
+            ``guide_action_key`` (int64 ``[B, N]``). ``0`` (default): the TD loss alone, and
+            the key is not read. Needs the fused path (single transitions).
+        margin: the margin ``l(a_G, a)`` for every action but the guide's.
+        guide_action_key: where the sample holds the guide's action.
         **kwargs: ``DQNLoss``'s (``loss_function``, ``delay_value``, ``double_dqn``,
             ``action_space``, ``reduction``, ...).
 
     Attributes:
         fused: whether the network is one the fused path runs (else ``DQNLoss.forward``).
+
+    Output keys: ``"loss"`` (what to minimise), and with ``margin_coef > 0`` also
+    ``"loss_td"`` and ``"loss_margin"`` (its two terms, before the weight).
 
     Examples:
         >>> from torchrl.data import Categorical
@@ -320,13 +331,18 @@ class FusedDQNLoss(DQNLoss):
     """
 
     def __init__(self, value_network, *, next_recurrent_state: str = "recomputed",
-                 exact: bool = True, **kwargs):
+                 exact: bool = True, margin_coef: float = 0.0, margin: float = 0.8,
+                 guide_action_key: NestedKey = ("agents", "guide_action"), **kwargs):
         if next_recurrent_state not in NEXT_STATE_MODES:
             raise ValueError(f"next_recurrent_state must be one of {NEXT_STATE_MODES}, "
                              f"got {next_recurrent_state!r}")
+        if margin_coef < 0 or margin < 0:
+            raise ValueError(f"margin_coef and margin must be >= 0, got {margin_coef}, {margin}")
         super().__init__(value_network, **kwargs)
         self.next_recurrent_state = next_recurrent_state
         self.exact = exact
+        self.margin_coef, self.margin = float(margin_coef), float(margin)
+        self.guide_action_key = guide_action_key
         compiled = compile_stages(self.value_network, exact)
         online = {id(t) for t in self.value_network_params.values(True, True)}
         own = {id(t) for t in (*self.value_network.parameters(), *self.value_network.buffers())}
@@ -372,6 +388,9 @@ class FusedDQNLoss(DQNLoss):
         """The DQN loss of a sample ``[B]`` of transitions (keys: see the module docs); writes
         the priority ``"td_error"`` into ``tensordict`` as ``DQNLoss`` does."""
         if not self._use_fused(tensordict):
+            if self.margin_coef:
+                raise ValueError("margin_coef > 0 needs the fused path (single transitions of "
+                                 "a network FusedDQNLoss knows)")
             return super().forward(tensordict)
         now = {k: tensordict.get(k) for k in self._net_in_keys}
         nxt = {k: tensordict.get(("next", *k)) for k in self._net_in_keys}
@@ -385,7 +404,12 @@ class FusedDQNLoss(DQNLoss):
         pred_val_index = pred_val.gather(-1, action.unsqueeze(-1)).squeeze(-1)
         target_value = self.value_estimator.value_estimate(
             tensordict, next_value=next_value).squeeze(-1)
-        return self._loss_from(tensordict, pred_val_index, target_value)
+        out = self._loss_from(tensordict, pred_val_index, target_value)
+        if self.margin_coef:
+            hinge = large_margin(pred_val, tensordict.get(self.guide_action_key), self.margin)
+            out.update({"loss_td": out["loss"], "loss_margin": hinge.mean()})
+            out.set("loss", out["loss_td"] + self.margin_coef * out["loss_margin"])
+        return out
 
     def _share_static(self, now: Env, nxt: Env) -> None:
         """The parameter-free stages, once for both inputs (concatenated along the batch)."""
@@ -431,6 +455,23 @@ class FusedDQNLoss(DQNLoss):
                 and self.tensor_keys.priority_weight in tensordict.keys():
             weights = tensordict.get(self.tensor_keys.priority_weight)
         return TensorDict(loss=self._reduce_loss(loss, tensordict=tensordict, weights=weights))
+
+
+def large_margin(action_value: torch.Tensor, guide_action: torch.Tensor,
+                 margin: float) -> torch.Tensor:
+    """DQfD's supervised term per agent: ``max_a [Q(a) + margin * (a != a_G)] - Q(a_G)``.
+
+    ``action_value`` ``[*B, N, A]``, ``guide_action`` int ``[*B, N]`` -> ``[*B, N]``, 0 where the
+    guide's action already leads every other by ``margin``.
+
+    Example:
+        >>> q = torch.tensor([[1.0, 2.0, 0.0]])
+        >>> large_margin(q, torch.tensor([0]), 0.8)  # max(1, 2.8, 0.8) - 1
+        tensor([1.8000])
+    """
+    guide = guide_action.long().unsqueeze(-1)
+    bumped = (action_value + margin).scatter(-1, guide, action_value.gather(-1, guide))
+    return bumped.max(-1).values - action_value.gather(-1, guide).squeeze(-1)
 
 
 def dqn_loss_like(loss: DQNLoss, cls: type = DQNLoss, **kwargs) -> DQNLoss:

@@ -16,7 +16,7 @@ log = logging.getLogger("ergn_rl")
 # metrics.csv columns, in order (a row per collector batch)
 COLUMNS = ("iteration", "frames", "episodes", "updates", "epsilon", "loss", "q_mean",
            "episode_return", "return_paper_scale", "coverage", "repaired", "faults",
-           "fps", "collect_s", "update_s", "elapsed_s", "lr")
+           "fps", "collect_s", "update_s", "elapsed_s", "lr", "loss_margin")
 
 
 class MetricsCSV:
