@@ -16,14 +16,19 @@ PY=${PY:-.venv/bin/python}
 SWEEP=${1:-multirun/ablation}
 STUDY=$(basename "$SWEEP")
 FRAMES=${FRAMES:-800000}
-ALGOS=${ALGOS:-ergn_lstm,dgn}
+# the study: these variants and removals (guide_margin, an addition, is trained for ERGN-LSTM
+# with 5 seeds: RECIPES=guide_margin ALGOS=ergn_lstm SEEDS=0,1,2,3,4)
+STUDY_ALGOS=ergn_lstm,dgn
+STUDY_RECIPES=no_guide,no_rescuer_bonus,no_stranded_bonus,no_rescue_credit,no_team_reward,one_step,no_beacons,no_sensors,no_near_offsets
+ALGOS=${ALGOS:-$STUDY_ALGOS}
 SEEDS=${SEEDS:-0,1,2}
-RECIPES=${RECIPES:-no_guide,no_rescuer_bonus,no_stranded_bonus,no_rescue_credit,no_team_reward,one_step,no_beacons,no_sensors,no_near_offsets}
+RECIPES=${RECIPES:-$STUDY_RECIPES}
 ARGS=${ARGS:-}
-# the table: every run under these folders against the same variant's recipe=default
+# the table: every kept run under these folders against the same variant's recipe=default
+# (the whole study, whichever part this invocation trained)
 AGAINST=${AGAINST:-recipe=default}
-ONLY=${ONLY:-$ALGOS}
-ORDER=${ORDER:-default,$RECIPES,paper_obs,paper}
+ONLY=${ONLY:-$STUDY_ALGOS}
+ORDER=${ORDER:-default,guide_margin,$STUDY_RECIPES,paper_obs,paper}
 REPORT_DIRS=${REPORT_DIRS:-docs/results/runs docs/results/$STUDY/runs docs/results/paper_information/runs}
 
 if [ -z "${SKIP_TRAIN:-}" ]; then   # one job per run, recipe by recipe: SWEEP/q_ALGO_RECIPE_sSEED

@@ -222,7 +222,7 @@ def _check_sequences(cfg: DictConfig) -> None:
 
 def _check_margin(cfg: DictConfig) -> None:
     """The large-margin term learns the frontier guide's actions on single transitions."""
-    if cfg.td.margin_coef == 0:
+    if not OmegaConf.select(cfg, "td.margin_coef", default=0):  # (absent in older configs)
         return
     check(cfg.explore.guide == "frontier", "explore.guide", cfg.explore.guide,
           f"frontier when td.margin_coef > 0 (the margin term learns the guide's actions; "
