@@ -304,15 +304,16 @@ def main(argv: list[str] | None = None) -> None:
                         help="sweep directories (or any parents of runs)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default DIR/report)")
     parser.add_argument("--inject", type=Path, action="append", default=[],
-                        help="also write the table between the <!-- results:start/end --> "
+                        help="also write the table between the <!-- NAME:start/end --> "
                              "markers of this markdown file, and the per-seed table between "
-                             "its <!-- seeds:start/end --> markers if any (repeatable)")
+                             "its optional <!-- NAME_seeds:start/end --> ones (without --name: "
+                             "results and seeds; repeatable)")
     parser.add_argument("--against", default=None, metavar="recipe=NAME|algo=NAME",
                         help="write a comparison table against this reference instead")
-    parser.add_argument("--name", default="comparison",
-                        help="with --against: the file name and the <!-- NAME:start/end --> "
-                             "markers to inject into, and the optional <!-- NAME_seeds:start/end"
-                             " --> ones for the per-seed table (default: comparison)")
+    parser.add_argument("--name", default=None,
+                        help="the <!-- NAME:start/end --> markers to inject into (and "
+                             "NAME_seeds for the per-seed table); with --against also the file "
+                             "name (default: results and seeds, or comparison with --against)")
     parser.add_argument("--order", default="", help="with --against: comma-separated variants "
                         "or recipes to list first, in this order")
     parser.add_argument("--only", default="", help="with --against: keep only these "
@@ -327,17 +328,18 @@ def main(argv: list[str] | None = None) -> None:
         except ValueError as err:
             parser.error(str(err))
     out = args.out or args.dir[0] / "report"
+    comparing = args.against is not None
+    name = args.name or ("comparison" if comparing else None)
     try:
-        if args.against is not None:
-            path, tables = make_comparison(args.dir, out, args.against, args.name,
+        if comparing:
+            path, tables = make_comparison(args.dir, out, args.against, name,
                                           tuple(filter(None, args.order.split(","))),
                                           tuple(filter(None, args.only.split(","))))
         else:
             path, tables = make_report(args.dir, out)
     except FileNotFoundError as err:  # nothing to report under the folders given
         parser.error(str(err))
-    comparing = args.against is not None
-    names = (args.name, f"{args.name}_seeds") if comparing else ("results", "seeds")
+    names = (name, f"{name}_seeds") if name else ("results", "seeds")
     for target in args.inject:
         inject(tables["results"], target, name=names[0])
         if tables["seeds"]:  # optional <!-- NAME_seeds / seeds:start/end --> markers

@@ -42,7 +42,7 @@ for algo in random local_frontier frontier; do
 done
 
 # 4. generalisation of the best ERGN-LSTM seed (highest final coverage), no retraining:
-#    N = 5 and 20, and L = 40 (the 6-bit position code of conf/env/paper.yaml fits maps up to 64)
+#    N = 5 and 20, and L = 40 (scripts/generalise.sh)
 best=$($PY - "$SWEEP" <<'PYEOF'
 import json, pathlib, sys
 runs = sorted(pathlib.Path(sys.argv[1]).glob("*_ergn_lstm_*s*/evaluation/summary.json"))
@@ -50,13 +50,7 @@ print(max(runs, key=lambda p: json.loads(p.read_text())["coverage_final_mean"]).
 PYEOF
 )
 echo "best ERGN-LSTM run: $best"
-for spec in "uavs5 env.uavs=5" "uavs20 env.uavs=20" "size40 env.size=40"; do
-  set -- $spec
-  [ -n "${REUSE_EVAL:-}" ] && [ -f "$SWEEP/generalisation/$1/summary.json" ] && continue
-  $PY -m ergn_rl.evaluate checkpoint="$best/checkpoints/best.pt" episodes=100 gif=false "$2" \
-    label="ergn_lstm@$1" out_dir="$SWEEP/generalisation/$1" \
-    hydra.run.dir="$SWEEP/generalisation/$1"
-done
+PY=$PY bash scripts/generalise.sh "$best/checkpoints/best.pt" "$SWEEP/generalisation" ergn_lstm
 
 # 5. the report: table (mean and 95% CI across seeds) and figures, injected into the docs
 $PY -m ergn_rl.report "$SWEEP" --out docs/results --inject docs/results.md --inject README.md

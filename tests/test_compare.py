@@ -92,7 +92,24 @@ def _kept_run(path, algo, recipe, seed, cells):
         {"seed": seed, "algo": {"name": algo}, "recipe_name": recipe}))
     (path / "metrics.csv").write_text("frames,coverage\n1600,100\n")
     (path / "evaluation_summary.json").write_text(json.dumps(
-        {"label": algo, "coverage_final_mean": cells, "repaired_mean": 70.0}))
+        {"label": algo, "coverage_final_mean": cells, "repaired_mean": 70.0,
+         "full_fraction": 0.0}))
+
+
+def test_report_injects_at_its_named_markers(tmp_path):
+    runs = tmp_path / "runs"
+    for seed, cells in enumerate((800.0, 840.0)):
+        _kept_run(runs / f"{seed}_gm", "ergn_lstm", "guide_margin", seed, cells)
+    page = tmp_path / "page.md"
+    page.write_text("<!-- results:start -->\nmain\n<!-- results:end -->\n"
+                    "<!-- push:start -->\nold\n<!-- push:end -->\n"
+                    "<!-- push_seeds:start -->\nold\n<!-- push_seeds:end -->\n")
+    report_main([str(runs), "--name", "push", "--out", str(tmp_path / "out"),
+                 "--inject", str(page)])
+    text = page.read_text()
+    assert "main" in text and "old" not in text  # the main table's markers are left alone
+    assert "| ergn_lstm [guide_margin] | 2 | 820.0 ± " in text
+    assert "| ergn_lstm [guide_margin] | 800 / 70.0 | 840 / 70.0 |" in text
 
 
 def test_report_against_writes_injects_and_rejects(tmp_path, capsys):
