@@ -5,7 +5,7 @@ so a worker process (``MultiSyncCollector``) or another project can rebuild the 
 |--------------------|------------------|-----------------------------------------------------|
 | make_exploration   | ``explore``        | ``EGreedyModule`` or the guided one, after the actor  |
 | epsilon_at         | ``explore, loop``  | epsilon for a frame count                           |
-| make_loss          | ``td``             | fused ``DQNLoss`` (+ margin term) on the agents' keys + target updater |
+| make_loss          | ``td``             | fused ``DQNLoss`` (+ margin) + target updater         |
 | make_postproc      | ``reward, env``    | per-agent done flags, then the shaped TD reward     |
 | make_collector     | ``collector``      | ``Collector`` / ``MultiSyncCollector`` / Ray          |
 """
