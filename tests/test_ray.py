@@ -268,7 +268,7 @@ def test_sigterm_leaves_no_ray_process(tmp_path, graceful):
         assert proc.returncode == 0 and "STOPPED" in out, err.read_text()[-3000:]
     else:  # Ray's handler, re-armed by ray_init: sys.exit(15), then atexit's ray.shutdown
         assert proc.returncode == signal.SIGTERM, err.read_text()[-3000:]
-    deadline = time.monotonic() + 20
+    deadline = time.monotonic() + 60  # a busy machine (CI beside training runs) needed > 20 s
     while alive(pids) and time.monotonic() < deadline:
         time.sleep(0.2)
     left = {p: psutil.Process(p).name() for p in alive(pids)}
