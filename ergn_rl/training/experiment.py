@@ -69,7 +69,7 @@ class Experiment:
         self.start_frames = self.counters.frames
         self.collect_s = self.update_s = 0.0
         self.last_loss, self.row = float("nan"), {}
-        self.last_margin, self.margins = float("nan"), []
+        self.last_margin = float("nan")
 
     # --- build ----------------------------------------------------------------------------
     def _build_learner(self, probe: UAVExplorationEnv) -> None:
@@ -145,25 +145,24 @@ class Experiment:
         world-steps (the frame count on a fresh run; a resumed run refills that much first)."""
         cfg, start = self.cfg, time.perf_counter()
         if len(self.buffer) >= max(cfg.loop.init_random_frames, cfg.replay.batch_size):
-            losses = [self.gradient_step() for _ in range(int(cfg.loop.updates_per_batch))]
-            self.last_loss = torch.stack(losses).mean().item()
+            outs = torch.stack([self.gradient_step()
+                                for _ in range(int(cfg.loop.updates_per_batch))])
+            self.last_loss = outs["loss"].mean().item()
             if self.learn_guide:
-                self.last_margin = torch.stack(self.margins).mean().item()
-                self.margins.clear()
+                self.last_margin = outs["loss_margin"].mean().item()
         self.follow_schedules()
         if cfg.collector.kind != "sync":
             self.collector.update_policy_weights_()
         self.update_s += time.perf_counter() - start
 
-    def gradient_step(self) -> torch.Tensor:
+    def gradient_step(self) -> TensorDictBase:
+        """One DQN update; returns the loss module's outputs, detached."""
         sample = self.buffer.sample().to(self.device)
         if self.seq_len > 1:  # [n_slices, seq_len]: the LSTM runs along the slices
             sample = sample.reshape(-1, self.burn_in + self.seq_len)
             sample = R.refresh_recurrent_state(self.value_net, sample, self.burn_in)
         out = self.loss_module(sample)
         loss = out["loss"]
-        if self.learn_guide:
-            self.margins.append(out["loss_margin"].detach())
         if not torch.isfinite(loss):
             raise NonFiniteLossError(
                 f"loss became {loss.item()} at {self.counters.frames} frames (update "
@@ -177,7 +176,7 @@ class Experiment:
         self.optimizer.step()
         self.target_updater.step()
         self.counters.updates += 1
-        return loss.detach()
+        return out.detach()
 
     def log(self, force: bool = False) -> None:
         """One row of ``metrics.csv`` (and the TorchRL logger) every ``loop.log_every``

@@ -112,6 +112,7 @@ from ergn_rl.modules import (
     plain_mask,
     rescue_mask,
 )
+from ergn_rl.training.exploration import GUIDE_ACTION
 
 __all__ = ["FusedDQNLoss", "ForeachSoftUpdate", "NEXT_STATE_MODES", "dqn_loss_like",
            "large_margin"]
@@ -332,7 +333,7 @@ class FusedDQNLoss(DQNLoss):
 
     def __init__(self, value_network, *, next_recurrent_state: str = "recomputed",
                  exact: bool = True, margin_coef: float = 0.0, margin: float = 0.8,
-                 guide_action_key: NestedKey = ("agents", "guide_action"), **kwargs):
+                 guide_action_key: NestedKey = GUIDE_ACTION, **kwargs):
         if next_recurrent_state not in NEXT_STATE_MODES:
             raise ValueError(f"next_recurrent_state must be one of {NEXT_STATE_MODES}, "
                              f"got {next_recurrent_state!r}")
