@@ -12,12 +12,7 @@ SWEEP=multirun/ablation
 OUT=docs/results/guide_margin
 RECIPES=guide_margin ALGOS=ergn_lstm SEEDS=0,1,2,3,4 PY=$PY bash scripts/ablation.sh $SWEEP
 [ -n "${TRAIN_ONLY:-}" ] && exit 0
-best=$($PY - <<'PYEOF'
-import json, pathlib
-runs = pathlib.Path("docs/results/ablation/runs").glob("*_ergn_lstm_guide_margin_s*/evaluation_summary.json")
-print(max(runs, key=lambda p: json.loads(p.read_text())["coverage_final_mean"]).parent)
-PYEOF
-)
+best=$($PY scripts/best_run.py "docs/results/ablation/runs/*_ergn_lstm_guide_margin_s*/evaluation_summary.json")
 echo "best guide_margin run: $best"
 PY=$PY bash scripts/generalise.sh "$best/policy.pt" multirun/guide_margin/generalisation ergn_lstm_guide_margin
 for g in multirun/guide_margin/generalisation/*; do

@@ -43,12 +43,7 @@ done
 
 # 4. generalisation of the best ERGN-LSTM seed (highest final coverage), no retraining:
 #    N = 5 and 20, and L = 40 (scripts/generalise.sh)
-best=$($PY - "$SWEEP" <<'PYEOF'
-import json, pathlib, sys
-runs = sorted(pathlib.Path(sys.argv[1]).glob("*_ergn_lstm_*s*/evaluation/summary.json"))
-print(max(runs, key=lambda p: json.loads(p.read_text())["coverage_final_mean"]).parent.parent)
-PYEOF
-)
+best=$($PY scripts/best_run.py "$SWEEP/*_ergn_lstm_*s*/evaluation/summary.json")
 echo "best ERGN-LSTM run: $best"
 PY=$PY bash scripts/generalise.sh "$best/checkpoints/best.pt" "$SWEEP/generalisation" ergn_lstm
 
@@ -68,11 +63,6 @@ cp "$SWEEP/baselines/random/final_frame.png" docs/results/final_frame_random.png
 cp "$SWEEP/baselines/random/episode.gif" docs/results/episode_random.gif
 cp "$best/evaluation/final_frame.png" docs/results/final_frame_ergn_lstm.png
 cp "$best/evaluation/episode.gif" docs/results/episode_ergn_lstm.gif
-bestall=$($PY - "$SWEEP" <<'PYEOF'
-import json, pathlib, sys
-runs = sorted(pathlib.Path(sys.argv[1]).glob("*_s*/evaluation/summary.json"))
-print(max(runs, key=lambda p: json.loads(p.read_text())["coverage_final_mean"]).parent.parent)
-PYEOF
-)
+bestall=$($PY scripts/best_run.py "$SWEEP/*_s*/evaluation/summary.json")
 cp "$bestall/evaluation/final_frame.png" docs/results/final_frame_best.png
 cp "$bestall/evaluation/episode.gif" docs/results/episode_best.gif
