@@ -13,6 +13,7 @@ and the median of ``--repeats`` runs (the machine may be shared).
 
     .venv/bin/python benchmarks/collectors.py                        # B = 32, W = 2, T = 25
     .venv/bin/python benchmarks/collectors.py --worlds 64 --workers 4 --steps 50 --threads 4
+    .venv/bin/python benchmarks/collectors.py --smoke    # seconds: 2 worlds, 1 Ray worker
 """
 
 from __future__ import annotations
@@ -93,7 +94,11 @@ def bench_ray(args, policy) -> tuple[float, list[float]]:
         ray_shutdown()
 
 
-def main() -> None:
+#: ``--smoke``: both collectors, one batch of 2 worlds x 5 steps
+SMOKE = dict(worlds=2, workers=1, steps=5, batches=1, repeats=1, threads=[1])
+
+
+def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--worlds", type=int, default=32, help="B: worlds in all")
     parser.add_argument("--workers", type=int, default=2, help="W: Ray remote collectors")
@@ -102,9 +107,18 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2],
                         help="torch threads of the sync collector, one row each")
-    args = parser.parse_args()
+    parser.add_argument("--smoke", action="store_true",
+                        help="a seconds-long run: 2 worlds, 1 Ray worker, one batch")
+    args = parser.parse_args(argv)
+    if args.smoke:
+        vars(args).update(SMOKE)
     if args.worlds % args.workers:
         parser.error("--worlds must be a multiple of --workers")
+    return args
+
+
+def main(argv=None) -> None:
+    args = parse_args(argv)
     torch.manual_seed(0)
     policy = make_policy()
     rows = [(f"sync 1 x {args.worlds}", f"{n} in-process", *bench_sync(args, policy, n))

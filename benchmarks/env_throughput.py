@@ -18,13 +18,20 @@ load; the last column is this tree's best rate over the baseline's.
     .venv/bin/python benchmarks/env_throughput.py --batch 1024 --threads 1 --seconds 2
     .venv/bin/python benchmarks/env_throughput.py --batch 1024 --threads 1 --baseline HEAD~3
     .venv/bin/python benchmarks/env_throughput.py --batch 1024 --profile   # top ops of a step
+    .venv/bin/python benchmarks/env_throughput.py --smoke   # seconds: tiny runs of the above
+
+``--smoke`` runs each documented command (``docs/benchmarks.md``) at tiny sizes, the baseline
+being ``HEAD``: every mode, the observation switches and the profile.
 """
 
 from __future__ import annotations
 
 import argparse
+import atexit
+import functools
 import importlib.util
 import io
+import shutil
 import statistics
 import subprocess
 import sys
@@ -41,15 +48,17 @@ sys.path.insert(0, str(ROOT))
 from ergn_rl.envs import UAVExplorationEnv  # noqa: E402
 
 
+@functools.cache
 def baseline_env_class(rev: str):
     """``UAVExplorationEnv`` of git revision ``rev``, imported from a temporary copy of its
-    ``ergn_rl/envs`` (the package imports nothing else from ``ergn_rl``)."""
+    ``ergn_rl/envs`` (the package imports nothing else from ``ergn_rl``), removed at exit."""
     tar = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "ergn_rl/envs"],
                          capture_output=True, check=True).stdout
     tmp = Path(tempfile.mkdtemp(prefix="env_baseline_"))
+    atexit.register(shutil.rmtree, tmp, ignore_errors=True)
     tarfile.open(fileobj=io.BytesIO(tar)).extractall(tmp, filter="data")
     pkg = tmp / "ergn_rl" / "envs"
-    name = "_baseline_envs"
+    name = "_baseline_envs_" + "".join(c if c.isalnum() else "_" for c in rev)
     spec = importlib.util.spec_from_file_location(name, pkg / "__init__.py",
                                                   submodule_search_locations=[str(pkg)])
     module = importlib.util.module_from_spec(spec)
@@ -139,6 +148,8 @@ def time_rows(envs: dict, mode: str, batch: int, args, gen) -> dict:
 
 def env_kwargs_of(args) -> dict:
     kw = dict(sense_radius=args.sense_radius, beacon_radius=args.beacon_radius)
+    if args.max_steps:
+        kw["max_steps"] = args.max_steps
     if args.no_frontier_sensors:
         kw["frontier_sensors"] = False
     if args.no_near_offsets:
@@ -146,7 +157,20 @@ def env_kwargs_of(args) -> dict:
     return kw
 
 
-def main(argv=None):
+#: ``--smoke``: the commands of docs/benchmarks.md at tiny sizes (episodes of 10 steps, so that
+#: the 20 timed steps restart every world), each with these arguments
+SMOKE_COMMON = ["--threads", "1", "--seconds", "0", "--repeats", "1", "--max-steps", "10"]
+SMOKE = [
+    ["--batch", "1", "8", "--clock", "cpu", "--baseline", "HEAD"],
+    ["--batch", "8", "--clock", "cpu", "--baseline", "HEAD", "--sense-radius", "15",
+     "--beacon-radius", "15", "--modes", "torchrl step", "raw"],
+    ["--batch", "8", "--clock", "cpu", "--no-frontier-sensors", "--no-near-offsets",
+     "--modes", "torchrl step", "raw"],
+    ["--batch", "8", "--profile"],
+]
+
+
+def parse_args(argv=None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--batch", type=int, nargs="*", default=[1, 64, 1024, 8192])
     ap.add_argument("--threads", type=int, default=2)
@@ -168,7 +192,18 @@ def main(argv=None):
                          "shared machine with --threads 1)")
     ap.add_argument("--profile", action="store_true",
                     help="print the most expensive ops of the raw step (first --batch)")
-    args = ap.parse_args(argv)
+    ap.add_argument("--max-steps", type=int, help="episode length (default: the class's, 200)")
+    ap.add_argument("--smoke", action="store_true",
+                    help="a seconds-long run of every documented command at tiny sizes")
+    return ap.parse_args(argv)
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    if args.smoke:
+        for command in SMOKE:
+            main(command + SMOKE_COMMON)
+        return
     global clock
     clock = CLOCK[args.clock]
     torch.set_num_threads(args.threads)

@@ -20,6 +20,7 @@ Times are means over the steps of those per-step minima, in ms per call.
 
     .venv/bin/python benchmarks/guide.py                       # (10, 30), (100, 64), (1000, 64)
     .venv/bin/python benchmarks/guide.py --sizes 100x64 --repeats 3
+    .venv/bin/python benchmarks/guide.py --smoke      # seconds: every column, tiny episodes
 """
 
 from __future__ import annotations
@@ -95,7 +96,8 @@ def reference_time(states, steps: int) -> float:
 
 
 def bench(n: int, size: int, args) -> dict:
-    env = UAVExplorationEnv(size=size, uavs=n, batch_size=[args.batch], seed=args.seed)
+    env = UAVExplorationEnv(size=size, uavs=n, batch_size=[args.batch], seed=args.seed,
+                            max_steps=args.max_steps)
     new, masked = FrontierExplorer(), FrontierExplorer()
     runs = [episode(env, new, masked, args.seed) for _ in range(args.repeats)]
     env_ms, new_ms, masked_ms = least([times for times, _ in runs])
@@ -106,7 +108,12 @@ def bench(n: int, size: int, args) -> dict:
             "local": local_ms, "local_env": local_env_ms}
 
 
-def main() -> None:
+#: ``--smoke``: every column on two small scenarios, 2 worlds, 12-step episodes
+SMOKE = ["--sizes", "10x30", "20x16", "--batch", "2", "--repeats", "1", "--local-steps", "4",
+         "--ref-steps", "2", "--max-steps", "12"]
+
+
+def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--sizes", nargs="+", default=["10x30", "100x64", "1000x64"],
                         help="N x L pairs")
@@ -116,7 +123,15 @@ def main() -> None:
     parser.add_argument("--ref-steps", type=int, default=5)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args()
+    parser.add_argument("--max-steps", type=int, default=200, help="episode length")
+    parser.add_argument("--smoke", action="store_true",
+                        help="a seconds-long run of every column at tiny sizes")
+    args = parser.parse_args(argv)
+    return parse_args(SMOKE) if args.smoke else args
+
+
+def main(argv=None) -> None:
+    args = parse_args(argv)
     torch.set_num_threads(args.threads)
     print(f"B = {args.batch} worlds, {args.threads} thread(s), {args.repeats} repeats; "
           "ms per call (x env step)")

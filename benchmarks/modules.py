@@ -4,6 +4,7 @@ Usage::
 
     .venv/bin/python benchmarks/modules.py                 # N = 10, 100, 1000; B = 32; 2 threads
     .venv/bin/python benchmarks/modules.py --n 10 100 --batch 8 --threads 1 --budget 0.5
+    .venv/bin/python benchmarks/modules.py --smoke    # seconds: both tables at N = 10, B = 2
 
 Inputs are hand-made (no environment import): N UAVs on random cells of an L x L grid with
 ``L = 30 * sqrt(N / 10)`` (the paper's density: 10 UAVs on 30 x 30), adjacency within Euclidean
@@ -63,7 +64,12 @@ def timeit(fn, budget: float, min_repeats: int = 3, max_repeats: int = 50) -> li
     return times
 
 
-def main() -> None:
+#: ``--smoke``: both documented tables (paper density and ``--dense``) at tiny sizes
+SMOKE = [["--n", "3", "10", "--batch", "2", "--threads", "1", "--budget", "0"],
+         ["--n", "10", "--batch", "2", "--threads", "1", "--budget", "0", "--dense"]]
+
+
+def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, nargs="+", default=[10, 100, 1000])
     parser.add_argument("--batch", type=int, default=32)
@@ -71,7 +77,17 @@ def main() -> None:
     parser.add_argument("--budget", type=float, default=1.0, help="seconds per measurement")
     parser.add_argument("--dense", action="store_true", help="fixed 30 x 30 map for every N")
     parser.add_argument("--device", default="cpu")
-    args = parser.parse_args()
+    parser.add_argument("--smoke", action="store_true",
+                        help="a seconds-long run of both tables at tiny sizes")
+    return parser.parse_args(argv)
+
+
+def main(argv=None) -> None:
+    args = parse_args(argv)
+    if args.smoke:
+        for command in SMOKE:
+            main(command)
+        return
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
     device = torch.device(args.device)

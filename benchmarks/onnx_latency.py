@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/onnx_latency.py                       # committed s0 checkpoints
     .venv/bin/python benchmarks/onnx_latency.py --uavs 10 100 --calls 500 --threads 1
+    .venv/bin/python benchmarks/onnx_latency.py --smoke     # seconds: DQN, N = 3 and 10
 
 For each committed checkpoint
 (``docs/results/sixth_report/runs/{0_dqn,1_dgn,2_ergn,3_ergn_lstm}_s0``): export
@@ -47,9 +48,9 @@ def swarm_inputs(path: str, uavs: int, seed: int = 0) -> dict:
             "adjacency": td.get(ADJACENCY)[0].numpy(), "status": td.get(STATUS)[0].numpy()}
 
 
-def time_calls(fn, calls: int) -> tuple[float, float]:
-    """Median and 90th percentile of ``fn()`` in microseconds (after 20 warm-up calls)."""
-    for _ in range(20):
+def time_calls(fn, calls: int, warm_up: int = 20) -> tuple[float, float]:
+    """Median and 90th percentile of ``fn()`` in microseconds (after ``warm_up`` calls)."""
+    for _ in range(warm_up):
         fn()
     times = []
     for _ in range(calls):
@@ -83,13 +84,15 @@ def warm_up_exporter(out_dir: Path) -> None:
                 n_agents_example=3)
 
 
-def bench(run: str, uavs: list[int], calls: int, threads: int, out_dir: Path) -> list[dict]:
+def bench(run: str, uavs: list[int], args, out_dir: Path) -> list[dict]:
+    """One row per N: export time and size of ``run``'s checkpoint, onnxruntime and torch
+    latencies (``args``: ``calls``, ``warm_up``, ``threads``)."""
     path = str(ROOT / "docs/results/sixth_report/runs" / run / "policy.pt")
     policy, _ = load_policy(path, [1], 0)
     value_net = policy.module[0]
     info = export_onnx(value_net, out_dir / f"{run}.onnx", n_agents_example=10)
     opts = ort.SessionOptions()
-    opts.intra_op_num_threads = threads
+    opts.intra_op_num_threads = args.threads
     session = ort.InferenceSession(info["path"], opts, providers=["CPUExecutionProvider"])
     model = OnnxPolicy(value_net)
     rows = []
@@ -98,28 +101,44 @@ def bench(run: str, uavs: list[int], calls: int, threads: int, out_dir: Path) ->
         if model.recurrent:
             shape = model.state_shape(n)
             feed.update(h=np.zeros(shape, np.float32), c=np.zeros(shape, np.float32))
-        ort_med, ort_p90 = time_calls(lambda f=feed: session.run(None, f), calls)
-        torch_med, _ = time_calls(torch_call(value_net, feed, model), calls)
+        ort_med, ort_p90 = time_calls(lambda f=feed: session.run(None, f), args.calls,
+                                      args.warm_up)
+        torch_med, _ = time_calls(torch_call(value_net, feed, model), args.calls, args.warm_up)
         rows.append({"run": run, "uavs": n, "export_s": info["seconds"],
                      "kib": info["bytes"] / 1024, "ort_us": ort_med, "ort_p90_us": ort_p90,
                      "torch_us": torch_med})
     return rows
 
 
-def main() -> None:
+#: ``--smoke``: the DQN checkpoint (the quickest export), a few calls, N = 3 and 10
+SMOKE = dict(runs=[RUNS[0]], uavs=[3, 10], calls=2, warm_up=1)
+
+
+def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--uavs", type=int, nargs="+", default=[10, 100])
     parser.add_argument("--calls", type=int, default=500)
     parser.add_argument("--threads", type=int, default=1, help="onnxruntime and torch threads")
-    args = parser.parse_args()
+    parser.add_argument("--runs", nargs="+", default=RUNS, choices=RUNS, help="checkpoints")
+    parser.add_argument("--warm-up", type=int, default=20, help="untimed calls before timing")
+    parser.add_argument("--smoke", action="store_true",
+                        help="a seconds-long run: DQN, N = 3 and 10, 2 calls")
+    args = parser.parse_args(argv)
+    if args.smoke:
+        vars(args).update(SMOKE)
+    return args
+
+
+def main(argv=None) -> None:
+    args = parse_args(argv)
     torch.set_num_threads(args.threads)
     print("| variant (checkpoint) | export s | file KiB | N | onnxruntime median us (p90) | "
           "torch TensorDict median us |")
     print("|---|---:|---:|---:|---:|---:|")
     with tempfile.TemporaryDirectory() as tmp:
         warm_up_exporter(Path(tmp))
-        for run in RUNS:
-            for r in bench(run, args.uavs, args.calls, args.threads, Path(tmp)):
+        for run in args.runs:
+            for r in bench(run, args.uavs, args, Path(tmp)):
                 print(f"| {r['run']} | {r['export_s']:.1f} | {r['kib']:.0f} | {r['uavs']} | "
                       f"{r['ort_us']:.0f} ({r['ort_p90_us']:.0f}) | {r['torch_us']:.0f} |")
 

@@ -4,10 +4,14 @@ Usage::
 
     .venv/bin/python benchmarks/replay_memory.py                  # N = 10 and 100
     .venv/bin/python benchmarks/replay_memory.py --uavs 10 --capacity 100000
+    .venv/bin/python benchmarks/replay_memory.py --keep-next-state   # the layout before
+    .venv/bin/python benchmarks/replay_memory.py --smoke     # seconds: both layouts, N = 3
 
 One world-step is collected with the variant's policy on the configured scenario (default
 recipe, ``env.uavs = N``) and stored as the loop stores it: ``transition_keys`` plus the n-step
-``steps_to_next_obs``; bytes are those of its tensors (``replay.bytes_per_step``). The
+``steps_to_next_obs``; bytes are those of its tensors (``replay.bytes_per_step``).
+``--keep-next-state`` stores the next LSTM state too, as the loop did before it left it out of
+single transitions (``transition_keys(..., keep_next_state=True)``). The
 savings are computed from the same tensors, for layouts not implemented here:
 
 ===================  ========================================================================
@@ -33,7 +37,7 @@ from __future__ import annotations
 
 import argparse
 
-from update import VARIANTS, collect
+from update import NEXT_STATE, VARIANTS, collect
 
 from ergn_rl.envs.keys import ACTION, ADJACENCY, RECURRENT_STATE_C, RECURRENT_STATE_H
 from ergn_rl.training.n_step import STEPS_KEY
@@ -45,7 +49,15 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--uavs", nargs="+", type=int, default=[10, 100])
     p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
     p.add_argument("--capacity", type=int, default=100_000, help="world-steps, for the GB column")
-    return p.parse_args(argv)
+    p.add_argument("--keep-next-state", action="store_true",
+                   help="also store the next LSTM state (the loop's layout before it dropped it)")
+    p.add_argument("--smoke", action="store_true",
+                   help="a seconds-long run: N = 3, both layouts")
+    args = p.parse_args(argv)
+    args.layouts = [False, True] if args.smoke else [args.keep_next_state]
+    if args.smoke:
+        args.uavs = [3]
+    return args
 
 
 def key_bytes(step) -> dict:
@@ -57,7 +69,7 @@ def key_bytes(step) -> dict:
 def savings(sizes: dict, net_inputs: list, uavs: int, kept: float) -> dict:
     """Bytes saved per world-step by each layout of the module docs (``kept``: the share of
     world-steps that still store their next entries)."""
-    nxt = sum(sizes[("next", *k)] for k in net_inputs)
+    nxt = sum(sizes.get(("next", *k), 0) for k in net_inputs)
     lstm_next = sum(sizes.get(("next", *k), 0) for k in (RECURRENT_STATE_H, RECURRENT_STATE_C))
     adjacency = [k for k in sizes if k[-2:] == ADJACENCY]
     adj_bytes = sum(sizes[k] for k in adjacency)
@@ -72,8 +84,14 @@ def savings(sizes: dict, net_inputs: list, uavs: int, kept: float) -> dict:
     return out
 
 
-def row(variant: str, uavs: int) -> dict:
-    cfg, actor, transitions = collect(variant, 1, 2, [f"env.uavs={uavs}"])
+def rows_of(variant: str, uavs: int, layouts: list[bool]) -> list[dict]:
+    """One row per layout (``True``: with the next LSTM state), from one collection."""
+    cfg, actor, full = collect(variant, 1, 2, [f"env.uavs={uavs}"], keep_next_state=True)
+    return [row(cfg, actor, full if keep else full.exclude(*NEXT_STATE), variant, uavs)
+            for keep in layouts]
+
+
+def row(cfg, actor, transitions, variant: str, uavs: int) -> dict:
     step = transitions[0]
     sizes = key_bytes(step)
     net_inputs = [k if isinstance(k, tuple) else (k,) for k in actor.module[0].in_keys]
@@ -101,9 +119,11 @@ def print_table(rows: list[dict], capacity: int) -> None:
 
 def main(argv=None) -> None:
     args = parse_args(argv)
-    rows = [row(v, n) for n in args.uavs for v in args.variants]
-    print(f"obs_dim {rows[0]['obs_dim']}")
-    print_table(rows, args.capacity)
+    rows = [rows_of(v, n, args.layouts) for n in args.uavs for v in args.variants]
+    print(f"obs_dim {rows[0][0]['obs_dim']}")
+    for i, keep in enumerate(args.layouts):
+        print(f"\n{'with' if keep else 'without'} the next LSTM state:")
+        print_table([r[i] for r in rows], args.capacity)
 
 
 if __name__ == "__main__":

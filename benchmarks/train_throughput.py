@@ -1,6 +1,7 @@
 """Frames/s of the full training loop (collection + updates) per variant, at the defaults.
 
     .venv/bin/python benchmarks/train_throughput.py [--frames 24000] [--threads 2] [algo ...]
+    .venv/bin/python benchmarks/train_throughput.py --smoke    # seconds: ERGN-LSTM, tiny run
 
 Runs ``ergn_rl.training.loop.train`` in-process for each variant with the default config except
 ``loop.total_frames`` (and no end-of-training evaluation), then measures the steady state, i.e.
@@ -22,6 +23,12 @@ from ergn_rl.config import compose_config as compose
 from ergn_rl.training.loop import train
 
 PAPER_FRAMES = 800_000
+#: ``--smoke`` (and ``train_compare.py --smoke``): a tiny scenario, network and budget
+SMOKE_FRAMES = 600
+SMOKE_OVERRIDES = ["env=small", "loop.frames_per_batch=200", "loop.init_random_frames=200",
+                   "loop.updates_per_batch=2", "replay.buffer_size=1000", "replay.batch_size=16",
+                   "explore.eps_frames=400", "algo.hidden=16", "algo.q_hidden=[16]",
+                   "algo.lstm_hidden=8"]
 
 
 def steady_state(rows: list[dict]) -> dict:
@@ -47,7 +54,7 @@ def measure(algo: str, frames: int, extra: list[str]) -> dict:
             return {"algo": algo, **steady_state(list(csv.DictReader(fh)))}
 
 
-def main() -> None:
+def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("algos", nargs="*", default=["dqn", "dgn", "ergn", "ergn_lstm"])
@@ -55,7 +62,17 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--override", action="append", default=[],
                         help="extra Hydra overrides, e.g. --override replay.batch_size=64")
-    args = parser.parse_args()
+    parser.add_argument("--smoke", action="store_true",
+                        help="a seconds-long run: ERGN-LSTM, tiny scenario, network and budget")
+    args = parser.parse_args(argv)
+    if args.smoke:
+        args.algos, args.frames, args.threads = ["ergn_lstm"], SMOKE_FRAMES, 1
+        args.override = [*SMOKE_OVERRIDES, *args.override]
+    return args
+
+
+def main(argv=None) -> None:
+    args = parse_args(argv)
     torch.set_num_threads(args.threads)
     print(f"torch {torch.__version__}, {args.threads} threads, {args.frames} frames per variant, "
           f"overrides: {args.override or 'none'}")

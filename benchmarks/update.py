@@ -6,17 +6,20 @@ Usage::
     .venv/bin/python benchmarks/update.py                        # 4 variants, 1 and 2 threads
     .venv/bin/python benchmarks/update.py --variants ergn_lstm --threads 2 --repeats 60
     .venv/bin/python benchmarks/update.py --variants ergn_lstm --threads 1 --profile
+    .venv/bin/python benchmarks/update.py --smoke    # seconds: every configuration, tiny sizes
 
 Setup: the training config (``algo=<variant>``, default recipe: ``L = 30``, ``N = 10``,
 ``obs_dim = 67``, hidden 128, ``lstm_hidden`` 64, double DQN, ``n_step = 3``, soft target
 update, Adam, gradient clipping at 10). The replay buffer (``make_replay_buffer``) holds
 ``--worlds x --steps`` world-steps collected by the policy on the real environment,
 post-processed and stored as the loop stores them (``make_postproc``, ``transition_keys``,
-n-step returns). One update = ``buffer.sample()`` (128 world-steps), loss, ``zero_grad``,
-``backward``, ``clip_grad_norm_``, ``Adam.step``, ``SoftUpdate.step``: the loop's
-``gradient_step``. The configurations below share the online network and run in turn, update
-by update, so load on the machine hits them alike; each row is the minimum (and median) over
-``--repeats``.
+n-step returns); the ``stored`` configurations sample a second buffer of the same
+world-steps that also keeps the next LSTM state (``transition_keys(..., keep_next_state=True)``),
+which the loop's buffer leaves out and only they read. One update = ``buffer.sample()`` (128
+world-steps), loss, ``zero_grad``, ``backward``, ``clip_grad_norm_``, ``Adam.step``,
+``SoftUpdate.step``: the loop's ``gradient_step``. The configurations below share the online
+network and run in turn, update by update, so load on the machine hits them alike; each row is
+the minimum (and median) over ``--repeats``.
 
 Compute floor: every matrix product of one update, taken from the network with forward hooks
 (``nn.Linear``, ``nn.LSTM``'s gate products, the attention's two batched products), timed back
@@ -58,6 +61,7 @@ from torchrl.objectives import SoftUpdate
 
 from ergn_rl.config import compose_config
 from ergn_rl.envs import make_env, scenario_fields
+from ergn_rl.envs.keys import RECURRENT_STATE_C, RECURRENT_STATE_H
 from ergn_rl.modules import GraphAttentionNet
 from ergn_rl.policies import make_qvalue_actor, make_value_net_from_cfg, value_net_primers
 from ergn_rl.training import builders as B
@@ -69,6 +73,13 @@ VARIANTS = ("dqn", "dgn", "ergn", "ergn_lstm")
 PHASES = ("sample", "forward", "backward", "optimizer", "target update")
 FLOOR = "matmul floor"
 
+#: what ``--smoke`` sets: every configuration (all of them run for ERGN-LSTM; ERGN: those of a
+#: network without memory), the floor and the profile, at tiny sizes
+SMOKE = dict(variants=["ergn", "ergn_lstm"], threads=[1], repeats=1, worlds=2, steps=8,
+             profile=True, profile_steps=1,
+             overrides=["algo.hidden=16", "algo.q_hidden=[16]", "algo.lstm_hidden=8",
+                        "replay.batch_size=8"])
+
 
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -79,12 +90,20 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--steps", type=int, default=64, help="steps collected per world")
     p.add_argument("--overrides", nargs="*", default=[], help="extra config overrides")
     p.add_argument("--profile", action="store_true", help="top ops of the fused update")
-    return p.parse_args(argv)
+    p.add_argument("--profile-steps", type=int, default=10, help="updates profiled")
+    p.add_argument("--smoke", action="store_true",
+                   help="a seconds-long check of every code path: tiny sizes, one repeat")
+    args = p.parse_args(argv)
+    if args.smoke:
+        vars(args).update(SMOKE)
+    return args
 
 
-def collect(variant: str, worlds: int, steps: int, overrides=()) -> tuple:
+def collect(variant: str, worlds: int, steps: int, overrides=(),
+            keep_next_state: bool = False) -> tuple:
     """``(cfg, actor, transitions)``: ``worlds x steps`` world-steps of the variant's policy on
-    the configured scenario, stored as the loop stores them (flat, n-step)."""
+    the configured scenario, stored as the loop stores them (flat, n-step; with
+    ``keep_next_state``, also the next LSTM state)."""
     cfg = compose_config([f"algo={variant}", *overrides], "config")
     scenario = scenario_fields(cfg.env)
     torch.manual_seed(0)
@@ -94,8 +113,8 @@ def collect(variant: str, worlds: int, steps: int, overrides=()) -> tuple:
     actor = make_qvalue_actor(net, env.full_action_spec_unbatched)
     with torch.no_grad():
         batch = B.make_postproc(cfg.reward, cfg.env)(env.rollout(steps, actor))
-    transitions = n_step_returns(batch.select(*transition_keys(net)), int(cfg.td.n_step),
-                                 float(cfg.td.gamma))
+    keys = transition_keys(net, keep_next_state=keep_next_state)
+    transitions = n_step_returns(batch.select(*keys), int(cfg.td.n_step), float(cfg.td.gamma))
     return cfg, actor, transitions.reshape(-1)
 
 
@@ -221,12 +240,14 @@ CONFIGS = {
         ("fastest", {"adam": {"fused": True}, "updater": ForeachSoftUpdate}),
 }
 STORED = ("fused stored", "fused stored, exact=False")
+NEXT_STATE = [("next", *RECURRENT_STATE_H), ("next", *RECURRENT_STATE_C)]
 
 
-def updates(cfg, actor, buffer) -> dict:
+def updates(cfg, actor, buffers: dict) -> dict:
     """``{config name: update step}``: torchrl's ``DQNLoss`` and the fused losses, configured as
     ``make_loss`` configures the loop's (the ``"stored"`` ones only for the variant with
-    memory)."""
+    memory). ``buffers[stored]``: the buffer of the loop (``False``) and the one that keeps the
+    next LSTM state for ``next_recurrent_state="stored"`` (``True``)."""
     reference = dqn_loss_like(B.make_loss(actor, cfg.td)[0])
     recurrent = cfg.algo.name == "ergn_lstm"
     fastest = CONFIGS[STORED[1] if recurrent else "fused, exact=False"][0]
@@ -236,7 +257,8 @@ def updates(cfg, actor, buffer) -> dict:
             continue
         fused = fastest if fused == "fastest" else fused
         loss = reference if fused is None else FusedDQNLoss.from_dqn(reference, **fused)
-        out[name] = make_update(loss, buffer, cfg, **loop)
+        stored = (fused or {}).get("next_recurrent_state") == "stored"
+        out[name] = make_update(loss, buffers[stored], cfg, **loop)
     return out
 
 
@@ -244,12 +266,19 @@ def ms(seconds: list[float]) -> str:
     return f"{min(seconds) * 1e3:.1f} / {statistics.median(seconds) * 1e3:.1f}"
 
 
-def bench(variant: str, args) -> list[dict]:
-    cfg, actor, transitions = collect(variant, args.worlds, args.steps, args.overrides)
-    buffer = make_replay_buffer(cfg.replay, transitions.shape[0])
+def filled_buffer(replay, transitions):
+    buffer = make_replay_buffer(replay, transitions.shape[0])
     buffer.extend(transitions)
-    gflop, floor_step = floor(actor.module[0], buffer)
-    steps = {FLOOR: floor_step, **updates(cfg, actor, buffer)}
+    return buffer
+
+
+def bench(variant: str, args) -> list[dict]:
+    cfg, actor, full = collect(variant, args.worlds, args.steps, args.overrides,
+                               keep_next_state=True)
+    buffers = {False: filled_buffer(cfg.replay, full.exclude(*NEXT_STATE)),
+               True: filled_buffer(cfg.replay, full)}
+    gflop, floor_step = floor(actor.module[0], buffers[False])
+    steps = {FLOOR: floor_step, **updates(cfg, actor, buffers)}
     rows = []
     for threads in args.threads:
         torch.set_num_threads(threads)
@@ -257,15 +286,15 @@ def bench(variant: str, args) -> list[dict]:
         rows.append(dict(variant=variant, threads=threads, gflop=gflop, floor=min(times[FLOOR]),
                          times=times, phases=phases, repeats=args.repeats))
         if args.profile:
-            profile(steps[list(steps)[-1]])
+            profile(steps[list(steps)[-1]], args.profile_steps)
     return rows
 
 
-def profile(step) -> None:
+def profile(step, updates: int) -> None:
     from torch.profiler import profile as torch_profile
 
     with torch_profile() as prof:
-        for _ in range(10):
+        for _ in range(updates):
             step(defaultdict(list))
     print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=25))
 

@@ -8,6 +8,7 @@ defaults:
   - env: paper             # the scenario: the rule fields of docs/environment.md plus `batch`
   - logger: csv            # csv | wandb | tensorboard | none
   - collector: sync        # sync | multi_sync | ray
+  - speed: exact           # exact (bit for bit) | fast (fused Adam, plain kernels; see docs/benchmarks.md)
   - _self_
   - recipe: default        # the training recipe: observation, exploration, TD target, reward
                            # (conf/recipe/: default | paper | no_* ablations; see docs/training.md)
@@ -15,6 +16,8 @@ defaults:
 seed: 0                    # seeds torch, the environments and the exploration noise
 device: auto               # cpu | cuda | cuda:K | auto (cuda when available)
 resume: null               # path to a checkpoint (.pt) or a run directory to continue from
+overwrite: false           # true: a run directory that already holds a run is moved aside to
+                           # RUN.replaced-<time> first (false: such a directory is refused)
 threads: 0                 # torch intra-op threads; 0 keeps torch's default
 
 loop:                      # what the training loop does, and how often
@@ -23,6 +26,8 @@ loop:                      # what the training loop does, and how often
   init_random_frames: 8000 # uniformly random actions before learning starts
   updates_per_batch: 20    # gradient steps per collector batch (20 x 128 / 1600: each frame replayed 1.6 times)
   checkpoint_every: 100_000  # world-steps between periodic checkpoints; 0 = final only
+  exact_resume: true       # last.pt also holds the replay buffer, the worlds and every RNG, so a resumed
+                           # run continues bit for bit (false: weights only, the buffer refills; docs/training.md)
   log_every: 1             # collector batches between metric log lines
   progress: auto           # auto (bar on a terminal, log lines otherwise) | bar | lines | off
 
@@ -46,7 +51,7 @@ eval:
 
 hydra:
   run:
-    dir: outputs/${algo.name}/${now:%Y-%m-%d_%H-%M-%S}
+    dir: outputs/${algo.name}/${run_stamp:}   # start time, pid and a random suffix: unique
   sweep:
     dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}_${algo.name}_${recipe_name}_s${seed}

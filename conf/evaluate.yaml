@@ -17,4 +17,4 @@ out_dir: null          # where to write the outputs (default: the Hydra run dire
 
 hydra:
   run:
-    dir: outputs/eval/${now:%Y-%m-%d_%H-%M-%S}
+    dir: outputs/eval/${run_stamp:}

@@ -6,41 +6,80 @@
 
 Prints a table (mean, std, 95% CI) and writes ``summary.json``, ``episodes.csv``,
 ``coverage_curve.csv``/``coverage.png`` (paper Figure 10) and ``episode.gif`` (Figures 13-14).
+A bad value, or a checkpoint whose network cannot read the scenario's observation, is refused
+with one line before Hydra writes anything.
 """
 
 from __future__ import annotations
+
+import contextlib
 
 import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from ergn_rl.config.cli import run_entry_point, user_errors_in_one_line
+from ergn_rl.config.cli import (
+    compose_command,
+    run_entry_point,
+    single_run,
+    user_errors_in_one_line,
+)
 from ergn_rl.config.compose import conf_dir
 from ergn_rl.config.schema import EVAL_FIELDS, check_fields, check_scenario, resolve_device
 from ergn_rl.envs import make_env, scenario_fields
 from ergn_rl.evaluation import EvalResult, rollout
 from ergn_rl.evaluation.outputs import format_table, save_eval_outputs
-from ergn_rl.policies import load_policy, make_scripted_policy
+from ergn_rl.policies import load_checkpoint, load_policy, make_scripted_policy
+from ergn_rl.policies.checkpoint import config_of
+from ergn_rl.policies.loader import check_observation_fits
 from ergn_rl.policies.scripted import SCRIPTED
+
+
+def env_overrides(cfg: DictConfig, overrides: list[str]) -> dict:
+    """The scenario fields this command line sets explicitly (``env.uavs=20``)."""
+    fields = {o.split("=", 1)[0].lstrip("+~")[4:] for o in overrides
+              if o.lstrip("+~").startswith("env.")}
+    return {k: v for k, v in scenario_fields(cfg.env).items() if k in fields}
+
+
+def check_scripted(cfg: DictConfig) -> None:
+    """Without a checkpoint: a scripted ``algo=`` and a valid scenario."""
+    if cfg.get("algo") is None or cfg.algo.name not in SCRIPTED:
+        raise ValueError("invalid config: give checkpoint=PATH, or algo="
+                         + " | algo=".join(SCRIPTED) + " for a scripted baseline")
+    check_scenario(cfg.env)
 
 
 def policy_and_env(cfg: DictConfig, overrides: list[str], device) -> tuple:
     """``(policy, env, label)`` for ``checkpoint=`` (with this command's ``env.*`` overrides)
     or a scripted ``algo=``."""
     if cfg.checkpoint:
-        fields = {o.split("=", 1)[0].lstrip("+~")[4:] for o in overrides
-                  if o.lstrip("+~").startswith("env.")}
-        env_overrides = {k: v for k, v in scenario_fields(cfg.env).items() if k in fields}
         policy, env = load_policy(cfg.checkpoint, [cfg.episodes], int(cfg.seed), device,
-                                  **env_overrides)
+                                  **env_overrides(cfg, overrides))
         return policy, env, None
-    if cfg.get("algo") is None or cfg.algo.name not in SCRIPTED:
-        raise ValueError("invalid config: give checkpoint=PATH, or algo="
-                         + " | algo=".join(SCRIPTED) + " for a scripted baseline")
-    check_scenario(cfg.env)
+    check_scripted(cfg)
     env = make_env(scenario_fields(cfg.env), int(cfg.episodes), device, int(cfg.seed))
     return make_scripted_policy(cfg.algo.name, env.base_env), env, cfg.algo.name
+
+
+def check_command(cfg: DictConfig, overrides: list[str]) -> None:
+    """An evaluation's checks before Hydra writes: its fields, and the scenario its policy will
+    run on (the checkpoint's, with this command's ``env.*``)."""
+    check_fields(cfg, EVAL_FIELDS)
+    resolve_device(cfg.device)
+    if cfg.checkpoint:
+        trained = scenario_fields(config_of(load_checkpoint(cfg.checkpoint)).env)
+        check_observation_fits(trained, {**trained, **env_overrides(cfg, overrides)})
+    else:
+        check_scripted(cfg)
+
+
+def check_before_hydra(argv: list[str]) -> contextlib.AbstractContextManager:
+    """:func:`check_command` for a single evaluation (not a sweep), before Hydra writes."""
+    if single_run(argv):
+        check_command(compose_command(argv, "evaluate"), argv)
+    return contextlib.nullcontext()
 
 
 @hydra.main(config_path=str(conf_dir()), config_name="evaluate", version_base="1.3")
@@ -64,4 +103,4 @@ def main(cfg: DictConfig) -> float:
 
 
 if __name__ == "__main__":
-    run_entry_point(main)
+    run_entry_point(main, prepare=check_before_hydra)

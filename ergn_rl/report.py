@@ -26,6 +26,7 @@ from pathlib import Path
 import yaml
 
 from ergn_rl.evaluation.compare import compare_groups, comparison_table, parse_against, split_label
+from ergn_rl.evaluation.outputs import portable
 from ergn_rl.evaluation.plots import (
     plot_bars,
     plot_coverage_curves,
@@ -222,7 +223,7 @@ def make_report(root: Path | list[Path], out: Path) -> tuple[Path, dict[str, str
     """Write ``report.md``, ``results.csv`` and the figures into ``out``; return
     ``(report path, {"results": markdown table, "seeds": per-seed table})``."""
     roots = root if isinstance(root, list) else [root]
-    where = ", ".join(str(r) for r in roots)
+    where = ", ".join(portable(r) for r in roots)
     training, eval_only = find_runs(roots)
     if not training and not eval_only:
         raise FileNotFoundError(f"no training runs (metrics.csv) or evaluations (summary.json) "

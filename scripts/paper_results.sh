@@ -18,8 +18,9 @@ SEEDS=${SEEDS:-0,1,2,3,4}
 ARGS=${ARGS:-}                # extra overrides for every training run
 
 # 1. training: the variants x SEEDS, two jobs at a time (joblib launcher), one thread each;
-#    every other setting is the configs' default. Run folders are NUM_ALGO_RECIPE_sSEED, so
-#    partial sweeps can share a folder; an interrupted run continues with `resume=RUN_DIR`.
+#    every other setting is the configs' default. Run folders are NUM_ALGO_RECIPE_sSEED; a job
+#    whose folder already holds a run is refused (so a rerun never overwrites one), and an
+#    interrupted run continues, exactly, with `resume=RUN_DIR`.
 if [ -z "${SKIP_TRAIN:-}" ]; then
   $PY -m ergn_rl.train -m hydra/launcher=local hydra.launcher.n_jobs=2 threads=1 \
     seed="$SEEDS" algo="$ALGOS" loop.total_frames="$FRAMES" eval.episodes=0 \

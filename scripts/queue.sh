@@ -4,8 +4,10 @@
 # eval.episodes=0` into SWEEP/NAME (its log: SWEEP/NAME.log).
 # - A run whose folder has checkpoints/final.pt is finished and is not trained again, so an
 #   interrupted study goes on where it stopped when the same command runs again.
-# - An unfinished folder is moved aside (NAME.unfinished) and that run starts from scratch: a
-#   resumed run would start with an empty replay buffer, which is a different recipe.
+# - An unfinished run whose last.pt holds the loop's state (loop.exact_resume, the default:
+#   a checkpoints/replay_* folder beside it) is resumed, and continues as if never stopped.
+# - Any other unfinished folder is moved aside (NAME.unfinished.*) and that run starts from
+#   scratch: resumed without its replay buffer, it would follow a different recipe.
 # Hydra's multirun launchers retrain every job of a sweep that is run again, hence this script.
 #   bash scripts/queue.sh JOBS SWEEP [SLOTS]
 set -euo pipefail
@@ -20,17 +22,26 @@ trap 'rm -rf "$claims"' EXIT
 mkdir -p "$sweep"
 
 worker() {
-  local name args run
+  local name args run start
   while read -r name args; do
     [ -n "$name" ] || continue
     mkdir "$claims/$name" 2>/dev/null || continue     # another worker has it
     run="$sweep/$name"
     [ -f "$run/checkpoints/final.pt" ] && continue     # finished before
-    [ -e "$run" ] && mv "$run" "$run.unfinished.$(date +%s)"
-    echo "$(date +%T) train $name"
-    # shellcheck disable=SC2086
-    if $PY -m ergn_rl.train $args threads=1 eval.episodes=0 loop.progress=lines \
-        hydra.run.dir="$run" > "$run.log" 2>&1; then
+    if compgen -G "$run/checkpoints/replay_*" > /dev/null && [ -f "$run/checkpoints/last.pt" ]; then
+      echo "$(date +%T) resume $name"
+      # the saved config, with the job's fields on top (its group choices are in it already)
+      # shellcheck disable=SC2086
+      start=(resume="$run" $(printf '%s\n' $args | grep -Ev '^(algo|recipe|env|logger|collector)=' || true))
+    else
+      [ -e "$run" ] && mv "$run" "$run.unfinished.$(date +%s)"
+      echo "$(date +%T) train $name"
+      : > "$run.log"
+      # shellcheck disable=SC2206
+      start=($args)
+    fi
+    if $PY -m ergn_rl.train "${start[@]}" threads=1 eval.episodes=0 loop.progress=lines \
+        hydra.run.dir="$run" >> "$run.log" 2>&1; then
       if [ -f "$run/checkpoints/final.pt" ]; then echo "$(date +%T) done $name"
       else echo "$(date +%T) stopped $name (interrupted, not finished)"; fi
     else

@@ -41,3 +41,34 @@ def run_cli(module: str, args: list[str], timeout: float = 300, check: bool = Tr
 @pytest.fixture
 def tiny():
     return list(TINY)
+
+
+# --- the device the device-capable tests run on -------------------------------------------
+# A test that takes the ``device`` fixture is device-capable: it must pass on CPU (the default,
+# as in CI) and on CUDA (``ERGN_TEST_DEVICE=cuda``, ``scripts/gpu_check.sh``). Such tests get
+# the ``device`` marker, so ``pytest -m device`` selects them.
+DEVICE_ENV = "ERGN_TEST_DEVICE"
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", f"device: takes the `device` fixture (${DEVICE_ENV}, "
+                                       "default cpu; `pytest -m device` selects them)")
+
+
+def pytest_collection_modifyitems(items):
+    for item in items:
+        if "device" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.device)
+
+
+@pytest.fixture(scope="session")
+def device():
+    """``torch.device`` named by ``$ERGN_TEST_DEVICE`` (``cpu`` unless set; ``cuda``,
+    ``cuda:K``); a device this machine lacks fails the test with the config's one line."""
+    from ergn_rl.config import ConfigError, resolve_device
+
+    name = os.environ.get(DEVICE_ENV, "cpu")
+    try:
+        return resolve_device(name)
+    except ConfigError as err:
+        pytest.fail(f"{DEVICE_ENV}={name}: {err}", pytrace=False)

@@ -12,7 +12,7 @@ import torch
 from ergn_rl import load_policy
 from ergn_rl.evaluation import EvalResult, rollout
 from ergn_rl.policies import CheckpointError, load_checkpoint, save_checkpoint, upgrade
-from ergn_rl.policies.checkpoint import FORMAT_VERSION, config_of
+from ergn_rl.policies.checkpoint import FORMAT_VERSION, CheckpointWriteError, config_of
 
 # format-1 checkpoints of an earlier report, with the numbers they were evaluated to
 RUNS = Path(__file__).resolve().parents[1] / "docs" / "results" / "sixth_report" / "runs"
@@ -27,10 +27,11 @@ def test_checkpoint_write_is_atomic(tmp_path, monkeypatch):
         raise OSError("disk full")
 
     monkeypatch.setattr(torch, "save", broken_save)
-    with pytest.raises(OSError):
+    with pytest.raises(CheckpointWriteError, match="disk full"):  # one line naming the path
         save_checkpoint(path, {"counters": {"frames": 2}})
     monkeypatch.undo()
     assert torch.load(path, weights_only=True)["counters"]["frames"] == 1
+    assert not path.with_name("ckpt.pt.tmp").exists()
 
 
 @pytest.mark.parametrize("content", ["truncated", "foreign", "text"])
@@ -81,7 +82,7 @@ def test_load_policy_runs_a_trained_swarm_at_another_size():
 
 
 def test_load_policy_refuses_a_map_the_position_code_cannot_hold():
-    with pytest.raises(ValueError, match="obs_dim"):
+    with pytest.raises(ValueError, match="env.position_bits=7 does not fit the checkpoint"):
         load_policy(RUNS / "0_dqn_s0" / "policy.pt", position_bits=7)
 
 

@@ -51,3 +51,21 @@ def test_queue_reports_a_failed_run(tmp_path):
 def test_queue_bad_input_is_one_line(tmp_path):
     proc = _queue(str(tmp_path / "missing.txt"), str(tmp_path / "sweep"))
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "usage" in proc.stderr
+
+
+def test_queue_resumes_an_unfinished_run_that_holds_its_loop_state(tmp_path):
+    jobs, sweep = tmp_path / "jobs.txt", tmp_path / "sweep"
+    jobs.write_text(f"a_s0 algo=dqn seed=0 {ARGS}\n")
+    run = sweep / "a_s0"
+    # an unfinished run: stopped at 800 of its 1600 frames (as a kill after that checkpoint)
+    subprocess.run([sys.executable, "-m", "ergn_rl.train", *ARGS.split(), "algo=dqn", "seed=0",
+                    "loop.total_frames=800", "eval.episodes=0", f"hydra.run.dir={run}"],
+                   cwd=ROOT, check=True, capture_output=True,
+                   env={**os.environ, "OMP_NUM_THREADS": "1", "WANDB_MODE": "offline"})
+    (run / "checkpoints" / "final.pt").unlink()
+    proc = _queue(str(jobs), str(sweep))
+    assert proc.returncode == 0 and " resume a_s0" in proc.stdout, proc.stdout + proc.stderr
+    assert (run / "checkpoints" / "final.pt").is_file()
+    iterations = [line.split(",")[0] for line in (run / "metrics.csv").read_text().splitlines()]
+    assert iterations == ["iteration", "1", "2", "3", "4"]
+    assert not any(p.name.startswith("a_s0.unfinished") for p in sweep.iterdir())

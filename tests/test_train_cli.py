@@ -88,8 +88,7 @@ def test_resume_continues_the_frame_count(tiny, tmp_path):
     assert torch.load(run / "checkpoints" / "last.pt", weights_only=True)["counters"][
         "updates"] == 16  # 4 batches of 400 world-steps, 4 updates each
     first_seconds = json.loads((run / "summary.json").read_text())["train_seconds"]
-    # the buffer is not checkpointed: with init_random_frames=800 the resumed run first refills
-    # 800 world-steps (2 batches), then learns on the third
+    # exact resume: the replay buffer is restored, so the resumed run learns on every batch
     run_cli("ergn_rl.train", ["algo=dgn", *tiny, f"resume={run}", "loop.total_frames=2800",
                               "loop.init_random_frames=800",
                               f"hydra.run.dir={tmp_path / 'resume'}"])
@@ -97,7 +96,7 @@ def test_resume_continues_the_frame_count(tiny, tmp_path):
     frames = [int(r["frames"]) for r in rows]
     assert frames == sorted(frames) and frames[-1] == 2800 and frames.count(1600) == 1
     ckpt = torch.load(run / "checkpoints" / "last.pt", weights_only=True)
-    assert ckpt["counters"]["frames"] == 2800 and ckpt["counters"]["updates"] == 16 + 2 * 4
+    assert ckpt["counters"]["frames"] == 2800 and ckpt["counters"]["updates"] == 16 + 3 * 4
     # the summary's training time covers both processes
     assert json.loads((run / "summary.json").read_text())["train_seconds"] > first_seconds
 

@@ -9,7 +9,12 @@ one-line errors of the entry points.
 """
 
 from ergn_rl.config.compose import apply_cli_overrides, compose_config, conf_dir
-from ergn_rl.config.schema import ConfigError, resolve_device, validate_config
+from ergn_rl.config.schema import (
+    ConfigError,
+    resolve_device,
+    validate_config,
+    validate_training_config,
+)
 
 __all__ = ["ConfigError", "apply_cli_overrides", "compose_config", "conf_dir", "resolve_device",
-           "validate_config"]
+           "validate_config", "validate_training_config"]

@@ -2,16 +2,32 @@
 
 The configs are the repository's top-level ``conf/``; a built wheel ships the same files inside
 the package as ``ergn_rl/conf/`` (``pyproject.toml`` maps one onto the other), so the entry
-points find them from any directory, installed or not.
+points find them from any directory, installed or not. Importing it registers the ``run_stamp``
+resolver of the default run directory (``conf/config.yaml``'s ``hydra.run.dir``).
 """
 
 from __future__ import annotations
 
+import functools
+import os
+import secrets
+import time
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
 _PACKAGE = Path(__file__).resolve().parents[1]
+
+
+@functools.cache
+def run_stamp() -> str:
+    """This process's default run-directory name, e.g. ``2026-12-12_16-00-00_4242-a3f9``: the
+    start time, the pid and a random suffix, so runs launched in the same second (on one host or
+    several) get different folders; the same at every call, so every resolution agrees."""
+    return f"{time.strftime('%Y-%m-%d_%H-%M-%S')}_{os.getpid()}-{secrets.token_hex(2)}"
+
+
+OmegaConf.register_new_resolver("run_stamp", run_stamp, replace=True)
 
 
 def conf_dir() -> Path:
@@ -29,9 +45,10 @@ def group_options(group: str) -> list[str]:
     return sorted(p.stem for p in (conf_dir() / group).glob("*.yaml"))
 
 
-def compose_config(overrides: list[str] = (), config_name: str = "config") -> DictConfig:
+def compose_config(overrides: list[str] = (), config_name: str = "config",
+                   hydra: bool = False) -> DictConfig:
     """The config ``python -m ergn_rl.train <overrides>`` would build, composed in-process
-    (for notebooks, benchmarks and tests).
+    (for notebooks, benchmarks and tests); ``hydra=True`` keeps the ``hydra`` node.
 
     Example:
         >>> cfg = compose_config(["algo=dgn", "recipe=paper"])
@@ -41,7 +58,8 @@ def compose_config(overrides: list[str] = (), config_name: str = "config") -> Di
     from hydra import compose, initialize_config_dir
 
     with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
-        return compose(config_name=config_name, overrides=list(overrides))
+        return compose(config_name=config_name, overrides=list(overrides),
+                       return_hydra_config=hydra)
 
 
 def apply_cli_overrides(base: DictConfig, composed: DictConfig, overrides: list[str],

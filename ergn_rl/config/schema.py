@@ -64,8 +64,12 @@ def non_negative() -> Field:
 
 
 def one_of(*options) -> Field:
-    return Field(lambda x: x in options, " | ".join(str(o).lower() if isinstance(o, bool)
-                                                    else str(o) for o in options))
+    """Exactly one of ``options``; a bool matches only a bool (``1`` is not ``true``)."""
+    def ok(x) -> bool:
+        return any(x == o and isinstance(x, bool) == isinstance(o, bool) for o in options)
+
+    return Field(ok, " | ".join(str(o).lower() if isinstance(o, bool) else str(o)
+                                for o in options))
 
 
 BOOL = one_of(True, False)
@@ -80,6 +84,7 @@ FIELDS: dict[str, Field] = {
                                                           and x[5:].isdigit())),
                     "cpu | cuda | cuda:K | auto"),
     "resume": Field(lambda x: x is None or isinstance(x, str), "a checkpoint path or null"),
+    "overwrite": BOOL,
     "threads": int_at_least(0),
     "recipe_name": RECIPE_FIELD,
     "algo.name": one_of(*LEARNED, *BASELINES),
@@ -100,10 +105,14 @@ FIELDS: dict[str, Field] = {
     "loop.init_random_frames": int_at_least(0),
     "loop.updates_per_batch": int_at_least(1),
     "loop.checkpoint_every": int_at_least(0),
+    "loop.exact_resume": BOOL,
     "loop.log_every": int_at_least(1),
     "loop.progress": one_of("auto", "bar", "lines", "off"),
     "optim.lr": positive(),
     "optim.max_grad_norm": positive(nullable=True),
+    "speed.fused_adam": BOOL,
+    "speed.fast_kernels": BOOL,
+    "speed.autocast": Field(lambda x: x in (None, "bf16"), "null | bf16"),
     "replay.buffer_size": int_at_least(1),
     "replay.buffer_gb": positive(nullable=True),
     "replay.storage": one_of("tensor", "memmap"),
@@ -185,6 +194,10 @@ def resolve_device(name: str) -> torch.device:
     if name.startswith("cuda") and not torch.cuda.is_available():
         raise ConfigError(f"invalid config: device={name!r}; CUDA is not available on this "
                           "machine (allowed here: cpu | auto)")
+    if name.startswith("cuda:") and int(name[5:]) >= torch.cuda.device_count():
+        n = torch.cuda.device_count()
+        raise ConfigError(f"invalid config: device={name!r}; this machine has {n} CUDA "
+                          f"device(s) (allowed here: cpu | auto | cuda | cuda:0..{n - 1})")
     return torch.device(name)
 
 
@@ -267,9 +280,19 @@ def validate_config(cfg: DictConfig) -> None:
     if cfg.algo.name in BASELINES:
         return
     missing = [name for name in FIELDS if OmegaConf.select(cfg, name, default="<absent>")
-               == "<absent>" and name.split(".")[0] not in ("collector", "logger", "resume")]
+               == "<absent>" and name.split(".")[0] not in ("collector", "logger", "resume",
+                                                             "overwrite")]
     check(not missing, missing[0] if missing else "", None,
           "a value (is a recipe selected? e.g. recipe=default)")
     resolve_device(cfg.device)
     for rule in CROSS_CHECKS:
         rule(cfg)
+
+
+def validate_training_config(cfg: DictConfig) -> None:
+    """:func:`validate_config`, and the variant must be one that learns."""
+    validate_config(cfg)
+    if cfg.algo.scripted:
+        raise ConfigError(f"invalid config: algo={cfg.algo.name!r} is a scripted policy with "
+                          "nothing to train; evaluate it with "
+                          f"`python -m ergn_rl.evaluate algo={cfg.algo.name}`")

@@ -60,8 +60,10 @@ class UAVExplorationEnv(EnvBase):
         position_bits: bits of the binary x and y codes (``None``: ``ceil(log2 size)``). A larger
             value lets one policy run on larger maps (6 bits: up to 64 x 64).
         batch_size: the worlds stepped together: ``()``, an int, or a sequence of ints.
-        device: where every tensor lives (CPU or CUDA, unchanged code).
-        seed: seeds the private generator (``None``: drawn from torch's global generator).
+        device: where every tensor lives (CPU or CUDA, unchanged code); :meth:`to` moves it.
+        seed: seeds the private generator (``None``: drawn from torch's global generator). It
+            is a CPU generator on every device (the reset draws are moved to ``device``), so a
+            seed gives the same episodes on CPU and CUDA.
         render_mode: ``None`` or ``"rgb_array"``; :meth:`render` works in both.
 
     Emitted keys (``*B`` = ``batch_size``, ``N`` = ``uavs``, ``L`` = ``size``):
@@ -140,7 +142,7 @@ class UAVExplorationEnv(EnvBase):
         self._agent_batch = torch.Size((*cfg.batch_size, cfg.uavs))
         self._build_constants()
         self._make_specs()
-        self._gen = torch.Generator(device=self.device)
+        self._gen = torch.Generator()  # on CPU whatever the device: see ``seed``
         self.set_seed(seed)
         self._init_state()
 
@@ -159,6 +161,20 @@ class UAVExplorationEnv(EnvBase):
     @property
     def size(self) -> int:
         return self.config.size
+
+    def to(self, device) -> UAVExplorationEnv:
+        """Move the specs, the lookup tables and every world's state to ``device`` (the
+        generator stays on the CPU); returns ``self``."""
+        before = self.device
+        super().to(device)
+        if self.device != before:
+            state = {name: getattr(self._s, name) for name in _State.__slots__}
+            self._build_constants()
+            for name, value in state.items():
+                if name != "work" and value is not None:
+                    setattr(self._s, name, value.to(self.device))
+            self._s.work = self._s.map if self._small_ids else state["work"].to(self.device)
+        return self
 
     # ------------------------------------------------------------------ set-up
     def _build_constants(self) -> None:
@@ -288,6 +304,29 @@ class UAVExplorationEnv(EnvBase):
         """``[W, N, 2]`` int64 positions of the current state (flattened batch)."""
         return self._pos_tbl.index_select(0, self._s.cell.view(-1)).view(self._W, self._N, 2)
 
+    def world_state(self) -> dict:
+        """Everything the next step and reset depend on: a copy of every world's state (the
+        ``_State`` slots, on CPU) and of the generator. :meth:`load_world_state` of an env
+        built with the same scenario and batch continues exactly where this one is."""
+        state = {name: getattr(self._s, name).cpu().clone()
+                 for name in _State.__slots__ if name != "work" and getattr(self._s, name)
+                 is not None}
+        state["generator"] = self._gen.get_state()
+        return state
+
+    def load_world_state(self, state: dict) -> None:
+        """Restore a :meth:`world_state`; a state of another shape is refused."""
+        for name in _State.__slots__:
+            if name == "work" or getattr(self._s, name) is None:
+                continue
+            now, saved = getattr(self._s, name), state[name]
+            if saved.shape != now.shape or saved.dtype != now.dtype:
+                raise ValueError(f"world state {name!r}: {tuple(saved.shape)} {saved.dtype} "
+                                 f"does not fit this env's {tuple(now.shape)} {now.dtype}")
+            setattr(self._s, name, saved.to(self.device).clone())
+        self._s.work = self._s.map if self._small_ids else self._s.map.to(torch.int32)
+        self._gen.set_state(state["generator"])
+
     # ------------------------------------------------------------------ reset
     def _check_given(self, value, name: str, shape: tuple) -> torch.Tensor:
         if not isinstance(value, torch.Tensor):
@@ -341,14 +380,14 @@ class UAVExplorationEnv(EnvBase):
         n = int(sel.numel())
         if n == 0:
             return
-        if cell is None:
-            keys = torch.rand(n, C, generator=self._gen, device=dev)
-            cell = keys.topk(N, dim=1).indices
+        if cell is None:  # drawn on the CPU generator, whatever the device (see ``seed``)
+            keys = torch.rand(n, C, generator=self._gen)
+            cell = keys.topk(N, dim=1).indices.to(dev)
         else:
             cell = cell.index_select(0, sel)
         if energy is None:
             energy = torch.randint(cfg.energy_low, cfg.energy_high + 1, (n, N),
-                                   generator=self._gen, device=dev, dtype=torch.int64)
+                                   generator=self._gen, dtype=torch.int64).to(dev)
         else:
             energy = energy.index_select(0, sel)
         self._s.cell = self._s.cell.index_copy(0, sel, cell)

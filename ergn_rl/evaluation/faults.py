@@ -21,19 +21,19 @@ import torch
 def fault_stats(pos: torch.Tensor, status: torch.Tensor) -> dict:
     """``pos`` float ``[E, T+1, N, 2]`` and ``status`` bool ``[E, T+1, N]`` (a trajectory's
     ``position`` and ``status``) -> the table above."""
-    pos = pos.float()
+    pos, dev = pos.float(), status.device
     episodes, steps, n = status.shape
     fault = status[:, :-1] & ~status[:, 1:]  # [E, T, N]: visible fault at step t+1
     # first healthy step at or after each step (steps if never), by a backward scan over time
-    nxt = torch.full((episodes, steps, n), steps)
+    nxt = torch.full((episodes, steps, n), steps, device=dev)
     for t in range(steps - 1, -1, -1):
-        later = nxt[:, t + 1] if t + 1 < steps else torch.full((episodes, n), steps)
+        later = nxt[:, t + 1] if t + 1 < steps else torch.full((episodes, n), steps, device=dev)
         nxt[:, t] = torch.where(status[:, t], t, later)
-    after = torch.cat([nxt[:, 2:], torch.full((episodes, 1, n), steps)], 1)  # from step t+2
+    after = torch.cat([nxt[:, 2:], torch.full((episodes, 1, n), steps, device=dev)], 1)  # t+2
     repaired = fault & (after < steps)
-    wait = (after - torch.arange(1, steps).view(1, -1, 1))[repaired].float()
+    wait = (after - torch.arange(1, steps, device=dev).view(1, -1, 1))[repaired].float()
     dist = (pos[:, 1:, :, None] - pos[:, 1:, None, :]).norm(dim=-1)  # [E, T, N, N]
-    helper = status[:, 1:, None, :] & ~torch.eye(n, dtype=torch.bool)
+    helper = status[:, 1:, None, :] & ~torch.eye(n, dtype=torch.bool, device=dev)
     nearest = torch.where(helper, dist, torch.inf).min(-1).values[fault]
     return {"visible faults": fault.sum().item() / episodes,
             "never repaired": (fault & ~repaired).sum().item() / episodes,

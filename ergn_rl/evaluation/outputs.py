@@ -11,6 +11,14 @@ from ergn_rl.envs import save_gif
 from ergn_rl.evaluation.metrics import EvalResult
 from ergn_rl.evaluation.stats import mean_ci
 
+
+def portable(path: str | Path, base: str | Path = ".") -> str:
+    """``path`` as a committed file may name it: relative to ``base`` (the current directory,
+    normally the repository) when inside it, else its last component; never absolute."""
+    path, base = Path(path).resolve(), Path(base).resolve()
+    return path.relative_to(base).as_posix() if path.is_relative_to(base) else path.name
+
+
 TABLE_ROWS = (("coverage_final", "explored cells at the last step"),
               ("coverage_100", "explored cells at step 100"),
               ("full_step", "step with the whole map explored (where it was)"),

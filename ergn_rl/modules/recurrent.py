@@ -212,8 +212,9 @@ class AgentLSTM(TensorDictModuleBase):
         m = xs.shape[1]
         if h is None:
             state = [x.new_zeros(layers, m, hid), x.new_zeros(layers, m, hid)]
-        else:  # stored [*B, T, N, L, H]: the first step's, as [L, M, H]
-            state = [seq_first(s)[0].transpose(0, 1) for s in (h, c)]
+        else:  # stored [*B, T, N, L, H]: the first step's, as [L, M, H] (cuDNN needs it
+            # contiguous: the transposed view of a state with L > 1 layers is not)
+            state = [seq_first(s)[0].transpose(0, 1).contiguous() for s in (h, c)]
         ys, hs, cs = [], [], []
         for t in range(steps):
             keep = (~resets[t]).to(x.dtype)[None, :, None]

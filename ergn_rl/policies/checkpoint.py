@@ -25,11 +25,15 @@ reads fields directly.
 
 from __future__ import annotations
 
+import ast
 import os
 import pickle
+import random
+import time
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import torch
 import yaml
 from omegaconf import DictConfig, OmegaConf
@@ -58,7 +62,9 @@ _ADDED_DEFAULTS = {
     "td.n_step": 1, "reward.stranded_bonus": 0.0, "replay.buffer_gb": None,
     "env.beacon_radius": 0, "env.position_bits": None, "env.frontier_sensors": True,
     "env.near_offsets": True, "algo.lstm_cell": "raw", "algo.dueling": False,
-    "recipe_name": "unnamed",
+    "recipe_name": "unnamed", "td.margin_coef": 0.0, "td.margin": 0.8,
+    "loop.exact_resume": False, "speed.fused_adam": False,
+    "speed.fast_kernels": False, "speed.autocast": None,
 }
 
 
@@ -66,17 +72,46 @@ class CheckpointError(ValueError):
     """A file that is missing or is not a readable ergn_rl checkpoint."""
 
 
+class CheckpointWriteError(CheckpointError):
+    """A checkpoint could not be written (disk full, no permission...); the previous one at
+    that path is untouched."""
+
+
+#: fault injection for the chaos tests: seconds to wait between writing a checkpoint's
+#: temporary file and renaming it (so a test can kill the process in the middle of a save)
+SLOW_SAVE_ENV = "ERGN_RL_TEST_SLOW_CHECKPOINT"
+
+
 def save_checkpoint(path: str | Path, payload: dict) -> Path:
-    """Write ``payload`` (plus the format version) atomically to ``path``."""
+    """Write ``payload`` (plus the format version) atomically to ``path``. A failed write
+    (``OSError``) removes the partial file and raises :class:`CheckpointWriteError` naming
+    ``path``; whatever was at ``path`` before is left as it was."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as fh:
-        torch.save({**payload, "format_version": FORMAT_VERSION}, fh)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(tmp, "wb") as fh:
+            torch.save({**payload, "format_version": FORMAT_VERSION}, fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        pause_for_tests()
+        os.replace(tmp, path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        raise CheckpointWriteError(write_error(path, err)) from err
     return path
+
+
+def write_error(path: Path, err: OSError) -> str:
+    """One line for a failed write: the path, the system's reason, what was kept."""
+    return (f"could not write checkpoint {path}: {err.strerror or err}; the previous "
+            "checkpoint there (if any) is kept")
+
+
+def pause_for_tests() -> None:
+    delay = os.environ.get(SLOW_SAVE_ENV)
+    if delay:
+        time.sleep(float(delay))
 
 
 def resolve_checkpoint_path(path: str | Path) -> Path:
@@ -148,16 +183,30 @@ def config_of(ckpt: dict) -> DictConfig:
 
 
 def rng_state() -> dict:
-    state = {"torch": torch.get_rng_state()}
-    if torch.cuda.is_available():
+    """torch's CPU (and CUDA) generators, Python's ``random`` and NumPy's global state, as
+    tensors and plain values (so the checkpoint still loads with ``weights_only=True``)."""
+    kind, keys, pos, has_gauss, gauss = np.random.get_state()
+    state = {"torch": torch.get_rng_state(), "python": repr(random.getstate()),
+             "numpy": {"kind": kind, "keys": torch.from_numpy(keys.astype(np.int64)),
+                       "pos": int(pos), "has_gauss": int(has_gauss), "gauss": float(gauss)}}
+    if torch.cuda.is_initialized():  # (a CPU run on a GPU machine creates no CUDA context)
         state["cuda"] = torch.cuda.get_rng_state_all()
     return state
 
 
 def set_rng_state(state: dict) -> None:
+    """Restore :func:`rng_state`; CUDA states only for the devices this machine has (a run
+    saved on more GPUs, or on none, resumes too)."""
     torch.set_rng_state(state["torch"])
     if "cuda" in state and torch.cuda.is_available():
-        torch.cuda.set_rng_state_all(state["cuda"])
+        for index, cuda_state in enumerate(state["cuda"][: torch.cuda.device_count()]):
+            torch.cuda.set_rng_state(cuda_state, index)
+    if "python" in state:  # (absent in checkpoints saved before they were recorded)
+        random.setstate(ast.literal_eval(state["python"]))
+    if "numpy" in state:
+        n = state["numpy"]
+        np.random.set_state((n["kind"], n["keys"].numpy().astype(np.uint32), n["pos"],
+                             n["has_gauss"], n["gauss"]))
 
 
 SLIM_KEYS = ("config", "value_net", "counters")

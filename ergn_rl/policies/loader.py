@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -16,6 +17,8 @@ import torch
 from omegaconf import DictConfig
 
 from ergn_rl.envs import UAVExplorationEnv, make_env, observation_dim, scenario_fields
+from ergn_rl.envs import validate_config as validate_scenario
+from ergn_rl.envs.config import BUCKETS_DIRECTION, BUCKETS_NEAR_FAR, position_bits
 from ergn_rl.policies.checkpoint import config_of, load_checkpoint
 from ergn_rl.policies.factory import make_qvalue_actor, make_value_network, value_net_primers
 
@@ -34,19 +37,85 @@ def make_value_net_from_cfg(algo: DictConfig | Mapping, obs_dim: int,
         lstm_cell=algo["lstm_cell"], dueling=bool(algo["dueling"]), device=device)
 
 
+#: the observation switches besides the position code: what the network reads of each
+SWITCHES = {
+    "view_radius": lambda r: f"a {2 * int(r) + 1} x {2 * int(r) + 1} explored patch",
+    "beacon_radius": lambda r: "the 6 beacon inputs" if r > 0 else "no beacons",
+    "frontier_sensors": lambda on: "the 4 frontier sensors" if on else "no frontier sensors",
+    "near_offsets": lambda on: (f"{BUCKETS_NEAR_FAR if on else BUCKETS_DIRECTION} neighbour "
+                                "buckets per status"),
+}
+_DEFAULTS = {k: p.default for k, p in inspect.signature(observation_dim).parameters.items()}
+
+
+def _text(value) -> str:
+    if value is None:
+        return "null"
+    return str(value).lower() if isinstance(value, bool) else str(value)
+
+
+def _whole(value):
+    """``2.0`` as ``2`` (as the scenario's validation accepts it); anything else unchanged."""
+    return int(value) if isinstance(value, float) and value.is_integer() else value
+
+
+def _bits(fields: dict) -> int:
+    """The width of a scenario's binary position code."""
+    pb = fields.get("position_bits", _DEFAULTS["position_bits"])
+    return position_bits(fields.get("size", _DEFAULTS["size"])) if pb is None else pb
+
+
+def _position_mismatch(trained: dict, scenario: dict) -> str | None:
+    """Why ``scenario``'s position code is not the trained one (None: it is, or a field is of
+    the wrong type, which validation reports)."""
+    size, pb = (_whole(scenario.get(k, _DEFAULTS[k])) for k in ("size", "position_bits"))
+    if not (type(size) is int and size >= 1 and (pb is None or type(pb) is int)):
+        return None
+    t, need, was = _bits(trained), position_bits(size), trained.get("position_bits")
+    bits = need if pb is None else pb
+    if bits == t and need <= bits:
+        return None
+    if need <= t and pb != was:  # this command changed the code's width
+        return (f"env.position_bits={_text(pb)} does not fit the checkpoint, trained with "
+                f"{t}-bit position codes (env.position_bits={_text(was)}); allowed: {t}")
+    sizes = (f"an integer <= {2 ** t}" if pb == t else
+             f"an integer in [{2 ** (t - 1) + 1 if t > 1 else 1}, {2 ** t}], or up to "
+             f"{2 ** t} with env.position_bits={t}")
+    hint = (f" (a policy trained with env.position_bits={need} runs on maps up to "
+            f"{2 ** need} x {2 ** need})" if need > t else "")
+    return (f"env.size={size} gives {need}-bit position codes (env.position_bits="
+            f"{_text(pb)}), but the checkpoint was trained with {t}-bit ones; allowed: "
+            f"{sizes}{hint}")
+
+
+def _switch_mismatch(trained: dict, scenario: dict) -> str | None:
+    """The first observation switch whose inputs differ from the trained ones (None: none)."""
+    for name, reads in SWITCHES.items():
+        was, now = (d.get(name, _DEFAULTS[name]) for d in (trained, scenario))
+        if reads(was) != reads(now):
+            allowed = "an integer >= 1" if name == "beacon_radius" and was > 0 else _text(was)
+            return (f"env.{name}={_text(now)} does not fit the checkpoint, trained with "
+                    f"env.{name}={_text(was)} (its network reads {reads(was)}, this scenario "
+                    f"gives {reads(now)}); allowed: {allowed}")
+    return None
+
+
 def check_observation_fits(trained: dict, scenario: dict) -> int:
-    """The observation size of ``scenario``; a ``ValueError`` naming the fields when it differs
-    from the one the network was trained on (``trained``: its scenario fields)."""
-    obs_dim, trained_dim = observation_dim(**scenario), observation_dim(**trained)
-    if obs_dim != trained_dim:
-        raise ValueError(
-            f"invalid config: env.size={scenario.get('size')} gives obs_dim {obs_dim}, but the "
-            f"checkpoint was trained with obs_dim {trained_dim} (size {trained.get('size')}, "
-            f"position_bits {trained.get('position_bits')}): the binary position code has "
-            "env.position_bits bits per coordinate (null: ceil(log2 size)), so only maps whose "
-            "coordinates fit the trained code, with the same observation switches, can reuse "
-            "it; train with env.position_bits=6 to run one policy on maps up to 64 x 64")
-    return obs_dim
+    """The observation size of ``scenario``; a ``ValueError`` naming the field when the
+    scenario is invalid or its observation is not the one the network was trained on
+    (``trained``: its scenario fields): the position code (``env.position_bits``, or
+    ``env.size`` when the code no longer fits) or a switch (:data:`SWITCHES`). ``env.uavs``
+    is free: every variant shares its weights across the UAVs."""
+    problem = _position_mismatch(trained, scenario)
+    if problem is None:
+        try:
+            validate_scenario(**scenario)
+        except (TypeError, ValueError) as err:
+            problem = f"env.{err}"
+    problem = problem or _switch_mismatch(trained, scenario)
+    if problem:
+        raise ValueError(f"invalid config: {problem}")
+    return observation_dim(**scenario)
 
 
 def policy_from_checkpoint(ckpt: dict, scenario: dict, device="cpu") -> tuple:

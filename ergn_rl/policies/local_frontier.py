@@ -178,16 +178,20 @@ class LocalFrontierExplorer(TensorDictModuleBase):
     def __init__(self, size: int = 30, comm_d2: int = 16, explore_radius: int = 0) -> None:
         super().__init__()
         self.size, self.comm_d2, self.explore_radius = int(size), int(comm_d2), int(explore_radius)
-        self.masks = row_masks(self.size, self.explore_radius)
+        # a buffer, so that .to(device) moves it (from_env builds it on the env's device)
+        self.register_buffer("masks", row_masks(self.size, self.explore_radius),
+                             persistent=False)
         self.radius = window_radius(self.comm_d2)  # of the exact window search before the maps
 
     @classmethod
     def from_env(cls, env=None) -> LocalFrontierExplorer:
-        """Built for ``env``'s map size, comm range and explore radius (defaults without one)."""
+        """Built for ``env``'s map size, comm range and explore radius, on its device
+        (defaults, on the CPU, without one)."""
         if env is None:
             return cls()
-        cfg = getattr(env, "base_env", env).config
-        return cls(cfg.size, cfg.comm_d2, cfg.explore_radius)
+        base = getattr(env, "base_env", env)
+        cfg = base.config
+        return cls(cfg.size, cfg.comm_d2, cfg.explore_radius).to(base.device)
 
     def _state(self, td: TensorDictBase, worlds: int, n: int, device):
         """``(maps, seen, clock)`` carried from the last step, fresh where a reset happened."""

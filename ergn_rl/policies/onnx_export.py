@@ -34,6 +34,7 @@ export-friendly pieces that compute the same values:
 from __future__ import annotations
 
 import contextlib
+import copy
 import logging
 import math
 import time
@@ -273,7 +274,8 @@ def export_onnx(value_net: TensorDictModuleBase, path: str | Path, *, n_agents_e
     """Export ``value_net`` to ``path`` (dynamo exporter), ``N`` dynamic in ``1..max_agents``.
 
     Args:
-        value_net: from :func:`~ergn_rl.policies.make_value_network` (eval mode is set).
+        value_net: from :func:`~ergn_rl.policies.make_value_network` (eval mode is set); the
+            export runs on the CPU (a network on another device is exported from a CPU copy).
         path: the ``.onnx`` file to write.
         n_agents_example: the swarm size traced with (any ``N`` runs afterwards).
         max_agents: the upper bound of the dynamic dimension (and of an exact rescue mask).
@@ -285,6 +287,8 @@ def export_onnx(value_net: TensorDictModuleBase, path: str | Path, *, n_agents_e
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    if any(t.device.type != "cpu" for t in (*value_net.parameters(), *value_net.buffers())):
+        value_net = copy.deepcopy(value_net).cpu()
     model = OnnxPolicy(value_net.eval(), max_agents=max_agents).eval()
     args = model.example_inputs(n_agents_example, obs_dim or _obs_dim(value_net))
     n = torch.export.Dim("n_agents", min=1, max=max_agents)
@@ -355,7 +359,7 @@ def record_episode(policy, env, *, steps: int | None = None) -> dict:
         for _ in range(steps):
             td = policy(td)
             for name, key in keys.items():
-                rec[name].append(td.get(key)[0].numpy().copy())
+                rec[name].append(td.get(key)[0].cpu().numpy().copy())
             td = env.step(td)
             if bool(td.get(("next", "done")).any()):
                 break

@@ -5,15 +5,19 @@ so a worker process (``MultiSyncCollector``) or another project can rebuild the 
 |--------------------|------------------|-----------------------------------------------------|
 | make_exploration   | ``explore``        | ``EGreedyModule`` or the guided one, after the actor  |
 | epsilon_at         | ``explore, loop``  | epsilon for a frame count                           |
-| make_loss          | ``td``             | fused ``DQNLoss`` (+ margin) + target updater         |
+| make_loss          | ``td, speed``      | fused ``DQNLoss`` (+ margin) + target updater         |
+| make_optimizer     | ``optim, speed``   | Adam (fused or not)                                   |
+| update_precision   | ``speed``          | the loss forward's autocast context                   |
 | make_postproc      | ``reward, env``    | per-agent done flags, then the shaped TD reward     |
 | make_collector     | ``collector``      | ``Collector`` / ``MultiSyncCollector`` / Ray          |
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
 
+import torch
 from omegaconf import DictConfig
 from tensordict.nn import TensorDictSequential
 from torchrl.collectors import Collector, MultiSyncCollector
@@ -66,15 +70,17 @@ def epsilon_at(frames: int, explore: DictConfig, init_random_frames: int) -> flo
     return float(explore.eps_init + (explore.eps_end - explore.eps_init) * progress)
 
 
-def make_loss(actor, td: DictConfig) -> tuple[FusedDQNLoss, ForeachSoftUpdate | HardUpdate]:
+def make_loss(actor, td: DictConfig, fast_kernels: bool = False
+              ) -> tuple[FusedDQNLoss, ForeachSoftUpdate | HardUpdate]:
     """TorchRL's ``DQNLoss`` (as :class:`FusedDQNLoss`: the same losses and gradients, bit for
     bit, with the duplicated work of an update taken out) wired to the agents' keys, plus its
     target-network updater; ``td.margin_coef > 0`` adds the large-margin term toward the
-    recorded guide actions."""
+    recorded guide actions; ``fast_kernels`` (``speed.fast_kernels``) is the loss's
+    ``exact=False`` (equal to float rounding)."""
     loss = FusedDQNLoss(actor, loss_function=td.loss, delay_value=True,
                         double_dqn=bool(td.double_dqn), action_space="categorical",
                         margin_coef=float(td.margin_coef), margin=float(td.margin),
-                        guide_action_key=GUIDE_ACTION)
+                        guide_action_key=GUIDE_ACTION, exact=not fast_kernels)
     loss.set_keys(action=ACTION, action_value=ACTION_VALUE, value=CHOSEN_ACTION_VALUE,
                   reward=TRAIN_REWARD, done=AGENT_DONE, terminated=AGENT_TERMINATED)
     loss.make_value_estimator(gamma=float(td.gamma))
@@ -85,6 +91,20 @@ def make_loss(actor, td: DictConfig) -> tuple[FusedDQNLoss, ForeachSoftUpdate | 
     else:
         updater = HardUpdate(loss, value_network_update_interval=int(td.hard_update_interval))
     return loss, updater
+
+
+def make_optimizer(loss, optim: DictConfig, speed: DictConfig) -> torch.optim.Adam:
+    """Adam over the loss's parameters; ``speed.fused_adam``: its fused kernel."""
+    fused = {"fused": True} if speed.fused_adam else {}
+    return torch.optim.Adam(loss.parameters(), lr=float(optim.lr), **fused)
+
+
+def update_precision(speed: DictConfig, device: torch.device):
+    """The context the loss's forward runs in: ``speed.autocast=bf16`` is bfloat16 autocast
+    (the backward then follows the recorded dtypes), ``null`` full float32."""
+    if speed.autocast == "bf16":
+        return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
+    return contextlib.nullcontext()
 
 
 def make_postproc(reward: DictConfig, env: DictConfig) -> Postproc:
@@ -121,4 +141,5 @@ def make_collector(cfg: DictConfig, env, explore_policy, frames: int, primers: t
     return collector
 
 
-__all__ = ["make_exploration", "epsilon_at", "make_loss", "make_postproc", "make_collector"]
+__all__ = ["make_exploration", "epsilon_at", "make_loss", "make_optimizer", "update_precision",
+           "make_postproc", "make_collector"]

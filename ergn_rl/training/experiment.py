@@ -24,21 +24,26 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 
-from ergn_rl.config import resolve_device
+from ergn_rl.config import ConfigError, resolve_device
 from ergn_rl.envs import UAVExplorationEnv, make_env, scenario_fields
 from ergn_rl.envs.keys import ACTION, CHOSEN_ACTION_VALUE, EPISODE_RETURN
 from ergn_rl.evaluation import evaluate_policy
 from ergn_rl.evaluation.outputs import save_eval_outputs
 from ergn_rl.policies import make_qvalue_actor, make_value_net_from_cfg, value_net_primers
-from ergn_rl.policies.checkpoint import save_checkpoint
+from ergn_rl.policies.checkpoint import config_of, save_checkpoint, set_rng_state
 from ergn_rl.training import builders as B
+from ergn_rl.training import loop_state as LS
 from ergn_rl.training import replay as R
 from ergn_rl.training.checkpoints import Counters, next_multiple, restore, training_payload
 from ergn_rl.training.exploration import GUIDE_ACTION
 from ergn_rl.training.n_step import n_step_returns
-from ergn_rl.training.progress import MetricsCSV, Progress, make_logger
+from ergn_rl.training.progress import MetricsCSV, Progress, drop_rows_after, make_logger, rss_mb
 
 log = logging.getLogger("ergn_rl")
+
+
+#: the ``speed`` group of a config saved before it existed: every switch off
+SPEED_EXACT = {"fused_adam": False, "fast_kernels": False, "autocast": None}
 
 
 class NonFiniteLossError(FloatingPointError):
@@ -60,6 +65,7 @@ class Experiment:
         torch.manual_seed(int(cfg.seed))
         self._build_learner(probe)
         self.counters, self.prior_seconds = Counters(), 0.0
+        self.resume_from = ckpt
         if ckpt is not None:
             self.counters, self.prior_seconds = restore(ckpt, self.value_net, self.loss_module,
                                                         self.optimizer)
@@ -81,8 +87,11 @@ class Experiment:
         self.learn_guide = float(cfg.td.margin_coef) > 0
         self.explore_policy, self.egreedy = B.make_exploration(
             self.actor, action_spec, cfg.explore, device, record_guide=self.learn_guide)
-        self.loss_module, self.target_updater = B.make_loss(self.actor, cfg.td)
-        self.optimizer = torch.optim.Adam(self.loss_module.parameters(), lr=float(cfg.optim.lr))
+        speed = cfg.get("speed") or OmegaConf.create(SPEED_EXACT)
+        self.loss_module, self.target_updater = B.make_loss(self.actor, cfg.td,
+                                                            bool(speed.fast_kernels))
+        self.optimizer = B.make_optimizer(self.loss_module, cfg.optim, speed)
+        self.precision = lambda: B.update_precision(speed, device)
         self.postproc = B.make_postproc(cfg.reward, cfg.env)
         self.seq_len = R.sequence_len(cfg.replay, self.value_net)
         if self.seq_len > 1:
@@ -93,9 +102,12 @@ class Experiment:
             self.keys.append(GUIDE_ACTION)
 
     def build_data(self) -> None:
-        """The collector and the replay buffer (sized from one real transition)."""
+        """The collector and the replay buffer (sized from one real transition); a resumed
+        run puts back the state its checkpoint holds (:mod:`ergn_rl.training.loop_state`)."""
         cfg = self.cfg
-        seed = int(cfg.seed) + 1000 * self.counters.iteration  # a resumed run sees new episodes
+        exact = self._exact_state()
+        # an inexact resume sees new episodes; an exact one restores the worlds below
+        seed = int(cfg.seed) + (0 if exact else 1000 * self.counters.iteration)
         env = make_env(self.scenario, int(cfg.env.batch), self.device, seed, self.primers) \
             if cfg.collector.kind == "sync" else None
         step_bytes = R.bytes_per_step(self._probe_transition())
@@ -107,6 +119,33 @@ class Experiment:
                                           self.primers, self.device, self.postproc)
         log.info("replay: %d world-steps x %d bytes = %.2f GB", capacity, step_bytes,
                  capacity * step_bytes / 1e9)
+        if exact:
+            LS.load_replay(self.buffer, self.ckpt_dir, exact["replay"])
+            LS.restore(exact["loop_state"], self.collector, self.target_updater)
+            set_rng_state(exact["rng"])  # last: building the pieces above drew from it
+            log.info("exact resume: %d world-steps of replay and the worlds' state restored",
+                     len(self.buffer))
+
+    @property
+    def ckpt_dir(self) -> Path:
+        return self.run_dir / "checkpoints"
+
+    def exact_resume(self) -> bool:
+        """Whether ``last.pt`` holds the loop's state (``loop.exact_resume``, sync collector)."""
+        return bool(self.cfg.loop.get("exact_resume", False)) \
+            and self.cfg.collector.kind == "sync"
+
+    def _exact_state(self) -> dict | None:
+        """The resumed checkpoint, when it holds an exact state this run can use."""
+        ckpt = self.resume_from
+        if ckpt is None or not self.exact_resume():
+            return None
+        if "loop_state" not in ckpt:
+            log.warning("resume: %s holds no loop state (an older or periodic checkpoint): "
+                        "the replay buffer refills and new episodes start", self.cfg.resume)
+            return None
+        check_same_data(config_of(ckpt), self.cfg)
+        return ckpt
 
     def _probe_transition(self) -> TensorDictBase:
         """One stored world-step, built as the loop builds them (for the buffer's size)."""
@@ -161,7 +200,8 @@ class Experiment:
         if self.seq_len > 1:  # [n_slices, seq_len]: the LSTM runs along the slices
             sample = sample.reshape(-1, self.burn_in + self.seq_len)
             sample = R.refresh_recurrent_state(self.value_net, sample, self.burn_in)
-        out = self.loss_module(sample)
+        with self.precision():
+            out = self.loss_module(sample)
         loss = out["loss"]
         if not torch.isfinite(loss):
             raise NonFiniteLossError(
@@ -187,7 +227,7 @@ class Experiment:
                     "q_mean": self.q_mean,
                     "fps": (self.counters.frames - self.start_frames) / max(elapsed, 1e-9),
                     "collect_s": self.collect_s, "update_s": self.update_s,
-                    "elapsed_s": elapsed}
+                    "elapsed_s": elapsed, "rss_mb": rss_mb()}
         if self.learn_guide:
             self.row["loss_margin"] = self.last_margin
         if self.counters.iteration % self.cfg.loop.log_every == 0 or force:
@@ -199,16 +239,26 @@ class Experiment:
         self.progress.update(self.batch_frames, self.row)
         self._mark = time.perf_counter()  # collection of the next batch starts now
 
-    def checkpoint(self, name: str) -> Path:
+    def checkpoint(self, name: str, exact: bool = False) -> Path:
+        """Save ``checkpoints/<name>``; ``exact`` adds the loop's state and the replay buffer
+        (with ``loop.exact_resume``), and removes the replay dumps it replaces."""
         seconds = self.prior_seconds + time.perf_counter() - self.start
-        return save_checkpoint(self.run_dir / "checkpoints" / name, training_payload(
+        payload = training_payload(
             self.cfg, self.value_net, self.loss_module, self.optimizer, float(self.egreedy.eps),
-            self.counters, seconds))
+            self.counters, seconds)
+        exact = exact and self.exact_resume()
+        if exact:
+            payload["loop_state"] = LS.capture(self.collector, self.target_updater)
+            payload["replay"] = LS.save_replay(self.buffer, self.ckpt_dir, self.counters.frames)
+        path = save_checkpoint(self.ckpt_dir / name, payload)
+        if exact:
+            LS.prune_replays(self.ckpt_dir, keep=payload["replay"])
+        return path
 
     def checkpoint_if_due(self) -> None:
         if self.next_ckpt and self.counters.frames >= self.next_ckpt:
             self.checkpoint(f"frames_{self.counters.frames:09d}.pt")
-            self.checkpoint("last.pt")
+            self.checkpoint("last.pt", exact=True)
             self.next_ckpt = next_multiple(self.counters.frames, self.cfg.loop.checkpoint_every)
 
     # --- around the loop ------------------------------------------------------------------
@@ -217,6 +267,8 @@ class Experiment:
         cfg = self.cfg
         self.run_dir.mkdir(parents=True, exist_ok=True)
         (self.run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+        if self.resume_from is not None:  # rows logged after the checkpoint happen again
+            drop_rows_after(self.run_dir, self.counters.iteration, self.counters.frames)
         self.metrics_csv = MetricsCSV(self.run_dir / "metrics.csv")
         self.logger = make_logger(cfg, self.run_dir, exp_name=f"{cfg.algo.name}_s{cfg.seed}")
         self.progress = Progress(cfg.loop.progress, int(cfg.loop.total_frames),
@@ -226,13 +278,13 @@ class Experiment:
 
     def finish(self, interrupted: bool) -> dict:
         """Final checkpoints, the greedy evaluation, ``summary.json``; returns the summary."""
-        self.collector.shutdown()
         self.progress.close()
         self.metrics_csv.close()
-        final = self.checkpoint("last.pt")
+        final = self.checkpoint("last.pt", exact=True)
+        self.collector.shutdown()
         if not interrupted and self.counters.frames >= self.cfg.loop.total_frames:
             final = self.checkpoint("final.pt")
-        summary = {"run_dir": str(self.run_dir), "checkpoint": str(final),
+        summary = {"run_dir": ".", "checkpoint": f"checkpoints/{final.name}",  # run-relative
                    **vars(self.counters), "interrupted": interrupted,
                    "train_seconds": self.prior_seconds + time.perf_counter() - self.start,
                    "collect_seconds": self.collect_s, "update_seconds": self.update_s}
@@ -250,6 +302,27 @@ class Experiment:
         (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
         log.info("done: %s", json.dumps({k: v for k, v in summary.items() if k != "eval"}))
         return summary
+
+
+#: fields the saved worlds and replay buffer depend on: fixed for an exact resume
+EXACT_RESUME_FIXED = ("env", "replay.buffer_size", "replay.buffer_gb", "replay.storage",
+                      "replay.seq_len", "replay.burn_in")
+
+
+def check_same_data(saved: DictConfig, cfg: DictConfig) -> None:
+    """Refuse an exact resume whose command changes a field the saved state depends on."""
+    for name in EXACT_RESUME_FIXED:
+        before, after = OmegaConf.select(saved, name), OmegaConf.select(cfg, name)
+        if name == "env":
+            diff = [k for k in after if before.get(k) != after.get(k)]
+            if not diff:
+                continue
+            name, before, after = f"env.{diff[0]}", before.get(diff[0]), after.get(diff[0])
+        elif before == after:
+            continue
+        raise ConfigError(f"invalid config: {name}={after!r} cannot change on an exact resume "
+                          f"(the checkpoint's worlds and replay buffer have {before!r}); "
+                          "allowed: the checkpoint's value, or loop.exact_resume=false")
 
 
 def episode_metrics(batch: TensorDictBase) -> dict:

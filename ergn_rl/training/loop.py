@@ -9,9 +9,10 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from ergn_rl.config import validate_config
+from ergn_rl.config import validate_training_config
 from ergn_rl.training.checkpoints import resume_config
 from ergn_rl.training.experiment import Experiment
+from ergn_rl.training.run_dir import exclusive_run_dir
 
 log = logging.getLogger("ergn_rl")
 
@@ -19,15 +20,18 @@ log = logging.getLogger("ergn_rl")
 def train(cfg: DictConfig, run_dir: str | Path, overrides: list[str] | None = None) -> dict:
     """Train ``cfg.algo`` on ``cfg.env`` with the recipe in ``cfg``; write ``metrics.csv``,
     logs, checkpoints and ``summary.json`` under ``run_dir``; return the summary.
-    ``cfg.resume`` continues a previous run in its own directory."""
-    ckpt = None
+    ``cfg.resume`` continues a previous run in its own directory. The run directory is held
+    exclusively throughout (:func:`~ergn_rl.training.run_dir.exclusive_run_dir`)."""
+    ckpt, overwrite = None, bool(cfg.get("overwrite"))
     if cfg.get("resume"):
         cfg, ckpt, run_dir = resume_config(cfg, overrides or [])
-    validate_config(cfg)
-    if cfg.algo.scripted:
-        raise ValueError(f"invalid config: algo={cfg.algo.name!r} is a scripted policy with "
-                         "nothing to train; evaluate it with "
-                         f"`python -m ergn_rl.evaluate algo={cfg.algo.name}`")
+    validate_training_config(cfg)
+    with exclusive_run_dir(run_dir, resume=ckpt is not None, overwrite=overwrite):
+        return _run(cfg, run_dir, ckpt)
+
+
+def _run(cfg: DictConfig, run_dir: str | Path, ckpt: dict | None) -> dict:
+    """The loop itself, in the held run directory."""
     exp = Experiment(cfg, run_dir, ckpt)                      # build
     if exp.remaining <= 0:
         log.info("nothing to do: %d frames already collected", exp.counters.frames)

@@ -16,7 +16,9 @@ log = logging.getLogger("ergn_rl")
 # metrics.csv columns, in order (a row per collector batch)
 COLUMNS = ("iteration", "frames", "episodes", "updates", "epsilon", "loss", "q_mean",
            "episode_return", "return_paper_scale", "coverage", "repaired", "faults",
-           "fps", "collect_s", "update_s", "elapsed_s", "lr", "loss_margin")
+           "fps", "collect_s", "update_s", "elapsed_s", "lr", "loss_margin", "rss_mb")
+#: columns that measure the machine, not the run (they differ between two runs of one seed)
+TIMING_COLUMNS = ("fps", "collect_s", "update_s", "elapsed_s", "rss_mb")
 
 
 class MetricsCSV:
@@ -41,6 +43,46 @@ class MetricsCSV:
 
     def close(self) -> None:
         self.fh.close()
+
+
+def drop_rows_after(run_dir: Path, iteration: int, frames: int) -> int:
+    """Before a resume from ``iteration`` (``frames``): remove the rows that a killed run
+    logged after its checkpoint, from ``metrics.csv`` (by iteration) and from the CSV logger's
+    ``logs/**/scalars/*.csv`` (by step), so that no iteration appears twice. Each file is
+    rewritten atomically; returns the number of ``metrics.csv`` rows dropped."""
+    dropped = 0
+    path = Path(run_dir) / "metrics.csv"
+    if path.exists() and path.stat().st_size:
+        with open(path, newline="") as fh:
+            rows = list(csv.reader(fh))
+        col = rows[0].index("iteration")
+        kept = [rows[0]] + [r for r in rows[1:] if r and int(r[col]) <= iteration]
+        dropped = len(rows) - len(kept)
+        _rewrite(path, lambda fh: csv.writer(fh).writerows(kept))
+    for scalars in (Path(run_dir) / "logs").glob("**/scalars/*.csv"):
+        lines = scalars.read_text().splitlines(keepends=True)
+        kept_lines = [ln for ln in lines if ln.strip() and int(float(ln.split(",")[0])) <= frames]
+        if len(kept_lines) != len(lines):
+            _rewrite(scalars, lambda fh, k=kept_lines: fh.writelines(k))
+    if dropped:
+        log.info("resume: dropped %d metrics.csv rows logged after the checkpoint", dropped)
+    return dropped
+
+
+def _rewrite(path: Path, write) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", newline="") as fh:
+        write(fh)
+    os.replace(tmp, path)
+
+
+def rss_mb() -> float:
+    """This process's resident memory in MB (Linux ``/proc``; NaN elsewhere)."""
+    try:
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
+    except (OSError, ValueError, IndexError):
+        return float("nan")
 
 
 def make_logger(cfg: DictConfig, run_dir: Path, exp_name: str):

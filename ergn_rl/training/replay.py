@@ -96,7 +96,9 @@ def make_replay_buffer(replay: DictConfig, capacity: int, scratch_dir: Path | No
     batches); the loop reshapes the sample to ``[batch_size / seq_len, burn_in + seq_len]``
     (see :func:`refresh_recurrent_state`). Stored flags are left as they are (``init_key=None``).
     """
-    if replay.storage == "memmap":
+    if replay.storage == "memmap":  # the scratch files of an earlier process are not reused
+        if scratch_dir is not None:
+            shutil.rmtree(scratch_dir, ignore_errors=True)
         storage = LazyMemmapStorage(capacity, scratch_dir=str(scratch_dir) if scratch_dir else None)
     else:
         storage = LazyTensorStorage(capacity)

@@ -1,0 +1,116 @@
+"""Exact resume: what a run holds beyond its weights, saved with ``last.pt`` and put back.
+
+With ``loop.exact_resume=true`` (and ``collector=sync``) ``checkpoints/last.pt`` also holds the
+loop's state, and the replay buffer is dumped beside it, so a run killed at any moment and
+resumed continues as if it had never stopped (``metrics.csv`` and the weights bit for bit, on
+CPU with ``threads=1``):
+
+| saved                                  | where (in ``checkpoints/``)            |
+|----------------------------------------|----------------------------------------|
+| the replay buffer: storage, cursor,    | ``replay_<frames>/``, by TorchRL's      |
+| sampler                                | ``ReplayBuffer.dumps`` (``loads`` back) |
+| every world's state, the env generator | ``last.pt["loop_state"]["env"]``       |
+| the collector's carrier (next          | ``["carrier"]``, ``["traj_pool"]``     |
+| observation, LSTM state, episode sums, |                                        |
+| trajectory ids), trajectory counter    |                                        |
+| the target updater's progress          | ``["target_updater"]``                 |
+| torch's, Python's and NumPy's RNGs     | ``last.pt["rng"]``, set last           |
+
+The exploration module's state is its epsilon, a function of the frame count, and n-step
+returns are built inside each collector batch, so no transition is pending between batches.
+The replay directory is written under a temporary name and renamed before ``last.pt`` names
+it; directories that ``last.pt`` does not name are removed only after it is in place, so a
+kill during a checkpoint leaves the previous pair intact.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+from pathlib import Path
+
+from tensordict import TensorDict
+
+from ergn_rl.policies.checkpoint import CheckpointWriteError, pause_for_tests, write_error
+
+log = logging.getLogger("ergn_rl")
+
+REPLAY_PREFIX = "replay_"
+
+
+def base_env(env):
+    """The ``UAVExplorationEnv`` under a ``TransformedEnv`` (or the env itself)."""
+    return getattr(env, "base_env", env)
+
+
+def capture(collector, target_updater) -> dict:
+    """The loop's state after a collector batch (see the module's table)."""
+    return {"env": base_env(collector.env).world_state(),
+            "carrier": collector._carrier.cpu().clone().to_dict(),
+            "traj_pool": collector._traj_pool.state_dict(),
+            "target_updater": target_updater.state_dict()}
+
+
+def restore(state: dict, collector, target_updater) -> None:
+    """Put a :func:`capture` back into a freshly built collector and target updater."""
+    base_env(collector.env).load_world_state(state["env"])
+    carrier = collector._carrier  # (the saved one also holds the last actions: rewritten
+    keys = list(carrier.keys(True, True))  # by the policy before anything reads them)
+    saved = TensorDict(state["carrier"], batch_size=carrier.batch_size)
+    missing = set(keys) - set(saved.keys(True, True))
+    if missing:
+        raise ValueError(f"the saved collector state lacks {sorted(missing)[:3]}")
+    saved = saved.select(*keys)
+    carrier.update(saved.to(carrier.device) if carrier.device is not None else saved)
+    collector._traj_pool.load_state_dict(state["traj_pool"])
+    target_updater.load_state_dict(state["target_updater"])
+
+
+def save_replay(buffer, ckpt_dir: Path, frames: int) -> str:
+    """Dump ``buffer`` to ``ckpt_dir/replay_<frames>/`` (via a temporary name); returns the
+    directory's name, for the checkpoint to record."""
+    name = f"{REPLAY_PREFIX}{frames:09d}"
+    final, tmp = ckpt_dir / name, ckpt_dir / f"{name}.tmp"
+    try:
+        for stale in (tmp, final):
+            shutil.rmtree(stale, ignore_errors=True)
+        ckpt_dir.mkdir(parents=True, exist_ok=True)
+        buffer.dumps(str(tmp))
+        _fsync_tree(tmp)
+        pause_for_tests()
+        os.replace(tmp, final)
+    except OSError as err:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise CheckpointWriteError(write_error(final, err)) from err
+    return name
+
+
+def load_replay(buffer, ckpt_dir: Path, name: str) -> None:
+    """Fill ``buffer`` (built as the run builds it) from a :func:`save_replay` directory."""
+    path = ckpt_dir / name
+    if not path.is_dir():
+        raise FileNotFoundError(f"replay buffer of the checkpoint not found: {path}")
+    buffer.loads(str(path))
+
+
+def prune_replays(ckpt_dir: Path, keep: str | None) -> None:
+    """Remove every replay directory (finished or half-written) but ``keep``."""
+    for path in ckpt_dir.glob(f"{REPLAY_PREFIX}*"):
+        if path.name != keep and path.is_dir():
+            shutil.rmtree(path, ignore_errors=True)
+
+
+def _fsync_tree(root: Path) -> None:
+    """Flush a written directory's files to disk (a kill is safe without it; a power cut is
+    not)."""
+    for path in root.rglob("*"):
+        if path.is_file():
+            fd = os.open(path, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+
+
+__all__ = ["capture", "restore", "save_replay", "load_replay", "prune_replays", "base_env"]
