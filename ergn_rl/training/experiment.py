@@ -24,7 +24,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 
-from ergn_rl.config import ConfigError, resolve_device
+from ergn_rl.config import resolve_device
 from ergn_rl.envs import UAVExplorationEnv, make_env, scenario_fields
 from ergn_rl.envs.keys import ACTION, CHOSEN_ACTION_VALUE, EPISODE_RETURN
 from ergn_rl.evaluation import evaluate_policy
@@ -144,7 +144,7 @@ class Experiment:
             log.warning("resume: %s holds no loop state (an older or periodic checkpoint): "
                         "the replay buffer refills and new episodes start", self.cfg.resume)
             return None
-        check_same_data(config_of(ckpt), self.cfg)
+        LS.check_same_data(config_of(ckpt), self.cfg)
         return ckpt
 
     def _probe_transition(self) -> TensorDictBase:
@@ -302,27 +302,6 @@ class Experiment:
         (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
         log.info("done: %s", json.dumps({k: v for k, v in summary.items() if k != "eval"}))
         return summary
-
-
-#: fields the saved worlds and replay buffer depend on: fixed for an exact resume
-EXACT_RESUME_FIXED = ("env", "replay.buffer_size", "replay.buffer_gb", "replay.storage",
-                      "replay.seq_len", "replay.burn_in")
-
-
-def check_same_data(saved: DictConfig, cfg: DictConfig) -> None:
-    """Refuse an exact resume whose command changes a field the saved state depends on."""
-    for name in EXACT_RESUME_FIXED:
-        before, after = OmegaConf.select(saved, name), OmegaConf.select(cfg, name)
-        if name == "env":
-            diff = [k for k in after if before.get(k) != after.get(k)]
-            if not diff:
-                continue
-            name, before, after = f"env.{diff[0]}", before.get(diff[0]), after.get(diff[0])
-        elif before == after:
-            continue
-        raise ConfigError(f"invalid config: {name}={after!r} cannot change on an exact resume "
-                          f"(the checkpoint's worlds and replay buffer have {before!r}); "
-                          "allowed: the checkpoint's value, or loop.exact_resume=false")
 
 
 def episode_metrics(batch: TensorDictBase) -> dict:

@@ -30,8 +30,10 @@ import os
 import shutil
 from pathlib import Path
 
+from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict
 
+from ergn_rl.config import ConfigError
 from ergn_rl.policies.checkpoint import CheckpointWriteError, pause_for_tests, write_error
 
 log = logging.getLogger("ergn_rl")
@@ -65,6 +67,27 @@ def restore(state: dict, collector, target_updater) -> None:
     carrier.update(saved.to(carrier.device) if carrier.device is not None else saved)
     collector._traj_pool.load_state_dict(state["traj_pool"])
     target_updater.load_state_dict(state["target_updater"])
+
+
+#: fields the saved worlds and replay buffer depend on: fixed for an exact resume
+EXACT_RESUME_FIXED = ("env", "replay.buffer_size", "replay.buffer_gb", "replay.storage",
+                      "replay.seq_len", "replay.burn_in")
+
+
+def check_same_data(saved: DictConfig, cfg: DictConfig) -> None:
+    """Refuse an exact resume whose command changes a field the saved state depends on."""
+    for name in EXACT_RESUME_FIXED:
+        before, after = OmegaConf.select(saved, name), OmegaConf.select(cfg, name)
+        if name == "env":
+            diff = [k for k in after if before.get(k) != after.get(k)]
+            if not diff:
+                continue
+            name, before, after = f"env.{diff[0]}", before.get(diff[0]), after.get(diff[0])
+        elif before == after:
+            continue
+        raise ConfigError(f"invalid config: {name}={after!r} cannot change on an exact resume "
+                          f"(the checkpoint's worlds and replay buffer have {before!r}); "
+                          "allowed: the checkpoint's value, or loop.exact_resume=false")
 
 
 def save_replay(buffer, ckpt_dir: Path, frames: int) -> str:
@@ -113,4 +136,5 @@ def _fsync_tree(root: Path) -> None:
                 os.close(fd)
 
 
-__all__ = ["capture", "restore", "save_replay", "load_replay", "prune_replays", "base_env"]
+__all__ = ["capture", "restore", "check_same_data", "save_replay", "load_replay", "prune_replays",
+           "base_env"]
