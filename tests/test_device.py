@@ -48,6 +48,7 @@ from ergn_rl.training.loop import train
 from ergn_rl.training.n_step import n_step_returns
 from ergn_rl.training.replay import transition_keys
 from tests.conftest import ROOT, TINY, compose, run_cli
+from tests.test_fused_loss import _run
 
 pytestmark = pytest.mark.filterwarnings("ignore:No target network updater")
 
@@ -257,15 +258,6 @@ def _sample(variant: str, device):
     return cfg, actor, transitions[rows[:48].to(device)].clone()
 
 
-def _loss_and_grads(loss, sample, params):
-    for p in params:
-        p.grad = None
-    sample = sample.clone()
-    value = loss(sample)["loss"]
-    value.backward()
-    return [value.detach(), sample.get("td_error"), *(p.grad.clone() for p in params)]
-
-
 @pytest.mark.parametrize("variant", ["ergn", "ergn_lstm"])
 def test_fused_loss_is_dqn_loss_on_device(device, variant):
     """The loop's loss (``FusedDQNLoss``, double DQN, three-step returns) against torchrl's
@@ -280,8 +272,10 @@ def test_fused_loss_is_dqn_loss_on_device(device, variant):
     fused = FusedDQNLoss.from_dqn(reference)
     assert fused.fused
     params = list(actor.parameters())
-    got = _loss_and_grads(fused, sample, params)
-    want = [t.cpu() for t in _loss_and_grads(reference, sample, params)]
+    value, grads, td_error = _run(fused, sample, params)
+    got = [value, td_error, *grads]
+    value, grads, td_error = _run(reference, sample, params)
+    want = [t.cpu() for t in (value, td_error, *grads)]
     assert math.isfinite(float(got[0]))
     for a, b in zip(got, want, strict=True):
         same(a, b, device)

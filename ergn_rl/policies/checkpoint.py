@@ -14,7 +14,9 @@ one. A *slim* checkpoint (``policy.pt`` in ``docs/results/``) keeps only the fir
 | ``loss``           | ``DQNLoss.state_dict()`` (online and target parameters)         |
 | ``optimizer``      | Adam ``state_dict``                                             |
 | ``epsilon``        | exploration epsilon when saved                                  |
-| ``rng``            | torch CPU RNG state (and CUDA's when present)                   |
+| ``rng``            | torch CPU (and CUDA) RNG states, Python's and NumPy's           |
+| ``loop_state``     | exact resume only: worlds, collector carrier, target updater   |
+| ``replay``         | exact resume only: the replay dump's folder in ``checkpoints/`` |
 | ``train_seconds``  | training time of the run so far                                 |
 
 Versions: 1 had one flat ``train:`` config block; 2 (this one) has the ``loop``, ``optim``,

@@ -7,8 +7,9 @@ and how a run continues from it:
 - :func:`resume_config`: the saved config with this command's explicit overrides on top
   (``resume=RUN total_frames...``); the network's shape may not change.
 - :func:`training_payload` / :func:`restore`: the state saved and restored (weights, target,
-  optimizer, counters, RNG, training time). The replay buffer is not saved: a resumed run
-  refills ``loop.init_random_frames`` world-steps before it learns again.
+  optimizer, counters, RNG, training time). With ``loop.exact_resume`` ``last.pt`` also holds
+  the loop's state and names a replay dump (:mod:`ergn_rl.training.loop_state`); without it a
+  resumed run refills ``loop.init_random_frames`` world-steps before it learns again.
 """
 
 from __future__ import annotations

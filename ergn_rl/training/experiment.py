@@ -181,7 +181,7 @@ class Experiment:
 
     def update(self) -> None:
         """``loop.updates_per_batch`` DQN steps once the buffer holds ``init_random_frames``
-        world-steps (the frame count on a fresh run; a resumed run refills that much first)."""
+        world-steps (the frame count on a fresh run; an inexact resume refills that much first)."""
         cfg, start = self.cfg, time.perf_counter()
         if len(self.buffer) >= max(cfg.loop.init_random_frames, cfg.replay.batch_size):
             outs = torch.stack([self.gradient_step()
