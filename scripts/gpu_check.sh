@@ -153,6 +153,14 @@ record() {  # record STEP_NAME STATUS DETAIL
     [ "$2" = PASS ] || FAILED=$((FAILED + 1))
 }
 
+record_exit() {  # record_exit STEP_NAME RC PASS_DETAIL TIMED_OUT_DETAIL FAILED_DETAIL
+    case "$2" in
+        0) record "$1" PASS "$3" ;;
+        124 | 137) record "$1" FAIL "$4" ;;
+        *) record "$1" FAIL "$5" ;;
+    esac
+}
+
 last_line() { grep -v '^\s*$' "$1" | tail -n 1; }
 
 step_a() {
@@ -165,13 +173,9 @@ step_a() {
     local tally
     tally=$(grep -E '[0-9]+ (passed|failed|errors?)|no tests ran' "$log" | tail -n 1)
     tally=$(echo "$tally" | sed 's/^=* *//; s/ *=*$//')
-    if [ "$rc" = 0 ]; then
-        record "a device tests" PASS "$tally (ERGN_TEST_DEVICE=$DEVICE)"
-    elif [ "$rc" = 124 ] || [ "$rc" = 137 ]; then
-        record "a device tests" FAIL "timed out after ${LIMIT:-0} s: ${tally:-no tally}"
-    else
-        record "a device tests" FAIL "pytest exit $rc: ${tally:-$(last_line "$log")}"
-    fi
+    record_exit "a device tests" "$rc" "$tally (ERGN_TEST_DEVICE=$DEVICE)" \
+        "timed out after ${LIMIT:-0} s: ${tally:-no tally}" \
+        "pytest exit $rc: ${tally:-$(last_line "$log")}"
 }
 
 step_b() {
@@ -235,13 +239,9 @@ step_c() {
     SMI_SEEN=$(smi_stop)
     [ -f "$run/metrics.csv" ] && cp "$run/metrics.csv" "$OUT/c_metrics.csv"
     rate=$(metrics rate "$run/metrics.csv" 2>&1)
-    if [ "$rc" = 0 ]; then
-        record "c timed segment" PASS "$rate; $wall s with start-up"
-    elif [ "$rc" = 124 ] || [ "$rc" = 137 ]; then
-        record "c timed segment" FAIL "unfinished, stopped after ${LIMIT:-0} s: $rate"
-    else
-        record "c timed segment" FAIL "training exit $rc: $(last_line "$log")"
-    fi
+    record_exit "c timed segment" "$rc" "$rate; $wall s with start-up" \
+        "unfinished, stopped after ${LIMIT:-0} s: $rate" \
+        "training exit $rc: $(last_line "$log")"
 }
 
 gpu_line() {

@@ -168,12 +168,9 @@ class UAVExplorationEnv(EnvBase):
         before = self.device
         super().to(device)
         if self.device != before:
-            state = {name: getattr(self._s, name) for name in _State.__slots__}
+            state = self.world_state()
             self._build_constants()
-            for name, value in state.items():
-                if name != "work" and value is not None:
-                    setattr(self._s, name, value.to(self.device))
-            self._s.work = self._s.map if self._small_ids else state["work"].to(self.device)
+            self.load_world_state(state)
         return self
 
     # ------------------------------------------------------------------ set-up
