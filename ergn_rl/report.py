@@ -4,6 +4,14 @@
     python -m ergn_rl.report docs/results/runs docs/results/ablation/runs \
         --against recipe=default --name attribution --out docs/results/ablation
 
+With ``--ranking`` it ranks every method with two or more evaluated runs by the IQM of its
+cells over runs, with stratified-bootstrap intervals and the probability of improvement between
+every pair (rliable; ``ergn_rl/evaluation/ranking.py``), and writes the evaluations in
+marl-eval's JSON layout (``marl_eval.json``, ``ergn_rl/evaluation/marl_eval.py``)::
+
+    python -m ergn_rl.report docs/results/runs docs/results/evaluations --ranking \
+        --out docs/results/ranking --inject docs/results.md
+
 With ``--against recipe=NAME`` (or ``algo=NAME``) it writes a comparison table instead: every
 group of runs beside the same variant's ``recipe=NAME`` runs (or the same recipe's ``algo=NAME``
 runs), with Welch 95% intervals on the differences (``ergn_rl/evaluation/compare.py``).
@@ -25,15 +33,19 @@ from pathlib import Path
 
 import yaml
 
+from ergn_rl.evaluation.aggregate import REPS
 from ergn_rl.evaluation.compare import compare_groups, comparison_table, parse_against, split_label
+from ergn_rl.evaluation.marl_eval import marl_eval_json
 from ergn_rl.evaluation.outputs import portable
 from ergn_rl.evaluation.plots import (
     plot_bars,
     plot_coverage_curves,
     plot_differences,
+    plot_ranking,
     plot_training_curves,
     read_csv,
 )
+from ergn_rl.evaluation.ranking import improvement_table, rank_methods, ranking_table
 from ergn_rl.evaluation.stats import mean_ci
 
 ORDER = ("random", "dqn", "dgn", "ergn", "ergn_lstm", "local_frontier", "frontier")
@@ -64,7 +76,9 @@ def find_runs(root: Path | list[Path]) -> tuple[dict, dict]:
         final_path = next((p for p in (run / "evaluation_final" / "summary.json",
                                        run / "evaluation_final_summary.json") if p.exists()),
                           run / "evaluation_final" / "summary.json")
-        training[_variant_label(cfg)].append({
+        episodes = next((p for p in (run / "evaluation" / "episodes.csv",
+                                     run / "evaluation_episodes.csv") if p.exists()), None)
+        training[_variant_label(cfg)].append({"episodes": episodes,
             "final_eval": json.loads(final_path.read_text()) if final_path.exists() else None,
             "dir": run, "seed": cfg["seed"], "metrics": read_csv(metrics),
             "eval": json.loads(summary_path.read_text()) if summary_path else None,
@@ -76,7 +90,9 @@ def find_runs(root: Path | list[Path]) -> tuple[dict, dict]:
             continue
         data = json.loads(summary.read_text())
         if "label" in data:
+            episodes = run / "episodes.csv"
             eval_only[data["label"]].append({"dir": run, "eval": data,
+                                             "episodes": episodes if episodes.exists() else None,
                                              "curve": run / "coverage_curve.csv"})
     return training, eval_only
 
@@ -280,6 +296,52 @@ def make_report(root: Path | list[Path], out: Path) -> tuple[Path, dict[str, str
     return out / "report.md", {"results": table, "seeds": seeds}
 
 
+def make_ranking(roots: list[Path], out: Path, name: str, key: str = "coverage_final",
+                 reps: int = REPS) -> tuple[Path, dict[str, str]]:
+    """Write ``out/NAME.md``, ``NAME.csv``, ``NAME.png`` (+ ``NAME_improvement.png``) and
+    ``marl_eval.json``: every method with two or more evaluated runs under ``roots``, ranked by
+    the IQM of ``key`` over its runs (:mod:`ergn_rl.evaluation.ranking`), the scripted
+    evaluations as reference lines; return ``(md path, {"results": the two tables})``."""
+    training, eval_only = find_runs(roots)
+    runs, cells = {}, None
+    for label, records in training.items():
+        kept = [r for r in records if r.get("eval")]
+        for r in kept:
+            cells = cells or r["eval"]["cells"]
+        runs[label] = [{"score": r["eval"][f"{key}_mean"], "seed": r["seed"],
+                        "n_episodes": r["eval"].get("episodes"),
+                        "frames": r["train"].get("frames", 0),
+                        "columns": read_csv(r["episodes"]) if r["episodes"] else None}
+                       for r in kept]
+        for r in runs[label]:
+            r["episodes"] = r["columns"][key] if r["columns"] else None
+    if sum(len(v) >= 2 for v in runs.values()) < 1:
+        raise FileNotFoundError(f"no method with two or more evaluated runs under "
+                                f"{', '.join(map(str, roots))}")
+    out.mkdir(parents=True, exist_ok=True)
+    rows, pairs = rank_methods(runs, cells, reps=reps)
+    references = {k: v[0]["eval"][f"{key}_mean"] for k, v in eval_only.items()
+                  if "@" not in k and k not in training}
+    figure = plot_ranking(rows, pairs, out / f"{name}.png", references)
+    write_csv(rows, out / f"{name}.csv")
+    with_episodes = {k: [r for r in v if r["columns"]] for k, v in runs.items()}
+    marl = marl_eval_json({k: [{**r, "episodes": r["columns"]} for r in v]
+                           for k, v in with_episodes.items() if v}, cells)
+    (out / "marl_eval.json").write_text(json.dumps(marl))
+    table = ranking_table(rows)
+    refs = ", ".join(f"{k} {v:.1f}" for k, v in sorted(references.items(), key=lambda kv: kv[1]))
+    text = (f"{table}\n\nScripted policies (one evaluation each, dashed in the figure): "
+            f"{refs or '-'}.\n\nProbability of improvement, every pair (X ranked above Y; "
+            f"bold: the 95 % interval excludes 0.5):\n\n{improvement_table(pairs)}")
+    (out / f"{name}.md").write_text(
+        f"# {name}: methods ranked by the IQM of {key} over their runs\n\nrliable: IQM and "
+        f"mean with stratified-bootstrap 95 % intervals ({reps} replications); seed sd: the "
+        f"spread of the per-run means; episode-set sd: the spread of the means of disjoint sets "
+        f"of 100 test episodes of one run.\n\n![{name}]({figure.name})\n\n{text}\n")
+    print(table)
+    return out / f"{name}.md", {"results": text, "seeds": ""}
+
+
 MARK_START, MARK_END = "<!-- results:start -->", "<!-- results:end -->"
 
 
@@ -315,6 +377,10 @@ def main(argv: list[str] | None = None) -> None:
                         help="the <!-- NAME:start/end --> markers to inject into (and "
                              "NAME_seeds for the per-seed table); with --against also the file "
                              "name (default: results and seeds, or comparison with --against)")
+    parser.add_argument("--ranking", action="store_true",
+                        help="write a ranking instead: IQM and mean over runs with "
+                             "stratified-bootstrap intervals and the probability of improvement "
+                             "between methods (rliable), and marl_eval.json (--name: ranking)")
     parser.add_argument("--order", default="", help="with --against: comma-separated variants "
                         "or recipes to list first, in this order")
     parser.add_argument("--only", default="", help="with --against: keep only these "
@@ -330,9 +396,13 @@ def main(argv: list[str] | None = None) -> None:
             parser.error(str(err))
     out = args.out or args.dir[0] / "report"
     comparing = args.against is not None
-    name = args.name or ("comparison" if comparing else None)
+    if comparing and args.ranking:
+        parser.error("--ranking and --against are two different reports: give one")
+    name = args.name or ("comparison" if comparing else "ranking" if args.ranking else None)
     try:
-        if comparing:
+        if args.ranking:
+            path, tables = make_ranking(args.dir, out, name)
+        elif comparing:
             path, tables = make_comparison(args.dir, out, args.against, name,
                                           tuple(filter(None, args.order.split(","))),
                                           tuple(filter(None, args.only.split(","))))
@@ -345,7 +415,8 @@ def main(argv: list[str] | None = None) -> None:
         inject(tables["results"], target, name=names[0])
         if tables["seeds"]:  # optional <!-- NAME_seeds / seeds:start/end --> markers
             inject(tables["seeds"], target, name=names[1], required=False)
-    print(f"{'comparison' if comparing else 'report'} written to {path}")
+    kind = "comparison" if comparing else "ranking" if args.ranking else "report"
+    print(f"{kind} written to {path}")
 
 
 if __name__ == "__main__":

@@ -40,7 +40,8 @@ if [ -z "${SKIP_TRAIN:-}" ]; then   # one job per run, recipe by recipe: SWEEP/q
   rm -f "$jobs"
 fi
 [ -n "${TRAIN_ONLY:-}" ] && exit 0
-export PY REUSE_EVAL
+# the protocol of the committed tables (select_and_evaluate.sh's defaults are 100 / 500)
+export PY REUSE_EVAL VAL_EPISODES=${VAL_EPISODES:-20} TEST_EPISODES=${TEST_EPISODES:-100}
 { ls -d "$SWEEP"/*_s*/ 2>/dev/null || true; } | xargs -r -P 2 -I{} bash scripts/select_and_evaluate.sh {}
 for run in "$SWEEP"/*_s*/; do
   [ -f "$run/evaluation/summary.json" ] || continue

@@ -32,7 +32,8 @@ fi
 #    that one on the 100 test episodes (seed 12345, GIF every 4th step) -> evaluation/, and the
 #    last checkpoint on the same test episodes -> evaluation_final/ (reported beside it)
 #    (REUSE_EVAL=1 skips the runs that already have both evaluations)
-export PY REUSE_EVAL
+# the protocol of the committed tables (select_and_evaluate.sh's defaults are 100 / 500)
+export PY REUSE_EVAL VAL_EPISODES=${VAL_EPISODES:-20} TEST_EPISODES=${TEST_EPISODES:-100}
 ls -d "$SWEEP"/*_s*/ | xargs -P 2 -I{} bash scripts/select_and_evaluate.sh {}
 
 # 3. scripted baselines on the same scenario and evaluation seed

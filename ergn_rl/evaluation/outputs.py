@@ -64,13 +64,15 @@ def save_eval_outputs(result: EvalResult, out_dir: str | Path, label: str = "pol
     with open(out / "episodes.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["episode", "coverage_final", "coverage_100", "full_step", "repaired",
-                    "faults", "episode_return"])
+                    "faults", "episode_return", "healthy_100", "healthy_final"])
         last = result.coverage_curve.shape[1] - 1
+        healthy = result.healthy_curve
         for i in range(result.repaired.numel()):
             w.writerow([i, int(result.coverage_curve[i, last]),
                         int(result.coverage_at(100)[i]), int(result.full_step[i]),
                         int(result.repaired[i]), int(result.faults[i]),
-                        f"{float(result.episode_return[i]):.4f}"])
+                        f"{float(result.episode_return[i]):.4f}",
+                        int(healthy[i, min(100, last)]), int(healthy[i, last])])
     write_curve(result.coverage_curve, out / "coverage_curve.csv")
     write_curve(result.healthy_curve, out / "healthy_curve.csv")
     if plot:

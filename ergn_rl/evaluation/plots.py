@@ -121,3 +121,41 @@ def _smooth(xs: list[float], k: int = 5) -> list[float]:
         window = xs[max(0, i - k + 1): i + 1]
         out.append(sum(window) / len(window))
     return out
+
+
+def plot_ranking(rows: list[dict], pairs: list[dict], out: str | Path,
+                 references: dict[str, float] | None = None, unit: str = "cells") -> Path:
+    """The ranking figure (:func:`ergn_rl.evaluation.ranking.rank_methods`), drawn by rliable's
+    own plotters: IQM and mean with their 95 % intervals, best first (``references``: scripted
+    policies' values as dashed lines), and beside it ``P(X > Y)`` for each adjacent pair of the
+    ranking."""
+    import numpy as np
+    from rliable import plot_utils
+
+    names = [r["method"] for r in rows][::-1]  # rliable draws the first name at the bottom
+    by = {r["method"]: r for r in rows}
+    points = {n: np.array([by[n]["iqm"], by[n]["mean"]]) for n in names}
+    intervals = {n: np.array([[by[n]["iqm_lo"], by[n]["mean_lo"]],
+                              [by[n]["iqm_hi"], by[n]["mean_hi"]]]) for n in names}
+    fig, axes = plot_utils.plot_interval_estimates(
+        points, intervals, ["IQM", "Mean"], algorithms=names, xlabel=unit,
+        subfigure_width=4.2, row_height=0.45, xlabel_y_coordinate=-0.25 / max(len(names), 1)**0.5)
+    for ax in np.atleast_1d(axes):
+        for label, value in (references or {}).items():
+            ax.axvline(value, color="grey", ls="--", lw=0.8)
+            ax.text(value, len(names) - 0.4, label, rotation=90, fontsize=7, color="grey",
+                    va="top", ha="right")
+    fig.savefig(out, bbox_inches="tight", dpi=110)
+    plt.close(fig)
+    adjacent = [p for p in pairs if [r["method"] for r in rows].index(p["y"])
+                == [r["method"] for r in rows].index(p["x"]) + 1]
+    if adjacent:
+        probs = {f"{p['x']},{p['y']}": np.array([p["p"]]) for p in adjacent}
+        cis = {f"{p['x']},{p['y']}": np.array([[p["lo"]], [p["hi"]]]) for p in adjacent}
+        ax = plot_utils.plot_probability_of_improvement(
+            probs, cis, figsize=(4.8, 0.5 * len(adjacent) + 1.2), ticklabelsize="small",
+            labelsize="small")
+        ax.figure.savefig(Path(out).with_name(Path(out).stem + "_improvement.png"),
+                          bbox_inches="tight", dpi=110)
+        plt.close(ax.figure)
+    return Path(out)
