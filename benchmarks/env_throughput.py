@@ -12,12 +12,16 @@ Each row runs a few short repeats and reports the best and the median (the machi
 the median shows interference, the best is the figure to compare). ``--baseline REV`` also
 builds the environment of git revision ``REV`` (``ergn_rl/envs`` extracted to a temporary
 folder) and times it in turns with this tree's, repeat by repeat, so that both see the same
-load; the last column is this tree's best rate over the baseline's.
+load; the last column is this tree's best rate over the baseline's. ``--faults`` times, in the
+same turns, the env with all three fault processes on (``--fault-rate``, ``--loss-prob``,
+``--link-drop``; rows ``faults on``) beside the same env without them (rows ``defaults``); the
+ratio column is then the faulty env's rate over the defaults' (target: at least 0.8).
 
     .venv/bin/python benchmarks/env_throughput.py                 # B = 1, 64, 1024, 8192
     .venv/bin/python benchmarks/env_throughput.py --batch 1024 --threads 1 --seconds 2
     .venv/bin/python benchmarks/env_throughput.py --batch 1024 --threads 1 --baseline HEAD~3
     .venv/bin/python benchmarks/env_throughput.py --batch 1024 --profile   # top ops of a step
+    .venv/bin/python benchmarks/env_throughput.py --batch 1024 --threads 1 --faults
     .venv/bin/python benchmarks/env_throughput.py --smoke   # seconds: tiny runs of the above
 
 ``--smoke`` runs each documented command (``docs/benchmarks.md``) at tiny sizes, the baseline
@@ -157,6 +161,27 @@ def env_kwargs_of(args) -> dict:
     return kw
 
 
+def fault_kwargs_of(args) -> dict:
+    """The fault processes of ``--faults`` (empty without it)."""
+    if not args.faults:
+        return {}
+    return dict(fault_rate=args.fault_rate, loss_prob=args.loss_prob, link_drop=args.link_drop)
+
+
+def env_makers(args, kw: dict, faults: dict) -> dict:
+    """``{row label: env constructor}`` in timing order (the ratio column is relative to the
+    first): the baseline revision's env, this tree's (``defaults`` with ``--faults``), and with
+    ``--faults`` this tree's with the fault processes on."""
+    makers = {}
+    if args.baseline:
+        makers[f"baseline {args.baseline}"] = functools.partial(
+            baseline_env_class(args.baseline), **kw)
+    makers["defaults" if faults else "this tree"] = functools.partial(UAVExplorationEnv, **kw)
+    if faults:
+        makers["faults on"] = functools.partial(UAVExplorationEnv, **kw, **faults)
+    return makers
+
+
 #: ``--smoke``: the commands of docs/benchmarks.md at tiny sizes (episodes of 10 steps, so that
 #: the 20 timed steps restart every world), each with these arguments
 SMOKE_COMMON = ["--threads", "1", "--seconds", "0", "--repeats", "1", "--max-steps", "10"]
@@ -167,6 +192,8 @@ SMOKE = [
     ["--batch", "8", "--clock", "cpu", "--no-frontier-sensors", "--no-near-offsets",
      "--modes", "torchrl step", "raw"],
     ["--batch", "8", "--profile"],
+    ["--batch", "8", "--clock", "cpu", "--faults", "--modes", "torchrl step", "raw"],
+    ["--batch", "8", "--faults", "--profile"],
 ]
 
 
@@ -193,6 +220,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--profile", action="store_true",
                     help="print the most expensive ops of the raw step (first --batch)")
     ap.add_argument("--max-steps", type=int, help="episode length (default: the class's, 200)")
+    ap.add_argument("--faults", action="store_true",
+                    help="also time the env with the three fault processes on (rows 'faults "
+                         "on', beside 'defaults'; --profile: profile that env)")
+    ap.add_argument("--fault-rate", type=float, default=0.01, help="with --faults")
+    ap.add_argument("--loss-prob", type=float, default=0.5, help="with --faults")
+    ap.add_argument("--link-drop", type=float, default=0.25, help="with --faults")
     ap.add_argument("--smoke", action="store_true",
                     help="a seconds-long run of every documented command at tiny sizes")
     return ap.parse_args(argv)
@@ -209,27 +242,27 @@ def main(argv=None):
     torch.set_num_threads(args.threads)
     gen = torch.Generator().manual_seed(0)
     kw = env_kwargs_of(args)
+    faults = fault_kwargs_of(args)
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, {args.clock} clock, "
           "L=30, N=10, "
           f"obs_dim={UAVExplorationEnv.observation_dim(**kw)}, "
-          + ", ".join(f"{k}={v}" for k, v in kw.items()))
+          + ", ".join(f"{k}={v}" for k, v in {**kw, **faults}.items()))
     if args.profile:
-        profile(args.batch[0], gen, kw)
+        profile(args.batch[0], gen, {**kw, **faults})
         return
-    classes = {"this tree": UAVExplorationEnv}
-    if args.baseline:
-        classes = {f"baseline {args.baseline}": baseline_env_class(args.baseline), **classes}
+    envs_of = env_makers(args, kw, faults)
+    ratios = len(envs_of) > 1
     print(f"{'B':>6} {'mode':18} {'env':18} {'ms/step best':>12} {'agent-steps/s best':>19} "
-          f"{'median':>10}" + (f" {'ratio':>6}" if args.baseline else ""))
+          f"{'median':>10}" + (f" {'ratio':>6}" if ratios else ""))
     for b in args.batch:
-        envs = {label: cls(batch_size=[b] if b > 1 else [], seed=0, **kw)
-                for label, cls in classes.items()}
+        envs = {label: make(batch_size=[b] if b > 1 else [], seed=0)
+                for label, make in envs_of.items()}
         n = next(iter(envs.values())).n_agents
         for mode in args.modes:
             times = time_rows(envs, mode, b, args, gen)
             best = {label: min(t) for label, t in times.items()}
             for label, t in times.items():
-                ratio = f" {best[next(iter(best))] / best[label]:6.2f}" if args.baseline else ""
+                ratio = f" {best[next(iter(best))] / best[label]:6.2f}" if ratios else ""
                 print(f"{b:>6} {mode:18} {label:18} {best[label] * 1e3:12.3f} "
                       f"{b * n / best[label]:19,.0f} "
                       f"{statistics.median(b * n / x for x in t):10,.0f}{ratio}", flush=True)

@@ -4,7 +4,8 @@
 #   python -m ergn_rl.train -m algo=dqn,dgn,ergn,ergn_lstm seed=0,1,2
 # Every field's type and allowed range is checked by ergn_rl/config/schema.py (one table).
 defaults:
-  - algo: ergn_lstm        # dqn | dgn | ergn | ergn_lstm (the model and its hyperparameters)
+  - algo: ergn_lstm        # dqn | dgn | ergn | ergn_lstm (DQN variants) | qmix | vdn | mappo | ippo
+                           # (with algo.body=mlp|dgn|ergn|ergn_lstm); the model and its hyperparameters
   - env: paper             # the scenario: the rule fields of docs/environment.md plus `batch`
   - logger: csv            # csv | wandb | tensorboard | none
   - collector: sync        # sync | multi_sync | ray

@@ -36,7 +36,7 @@ import yaml
 from ergn_rl.evaluation.aggregate import REPS
 from ergn_rl.evaluation.compare import compare_groups, comparison_table, parse_against, split_label
 from ergn_rl.evaluation.marl_eval import marl_eval_json
-from ergn_rl.evaluation.outputs import portable
+from ergn_rl.evaluation.outputs import inject, portable
 from ergn_rl.evaluation.plots import (
     plot_bars,
     plot_coverage_curves,
@@ -47,8 +47,10 @@ from ergn_rl.evaluation.plots import (
 )
 from ergn_rl.evaluation.ranking import improvement_table, rank_methods, ranking_table
 from ergn_rl.evaluation.stats import mean_ci
+from ergn_rl.policies.factory import policy_label
 
-ORDER = ("random", "dqn", "dgn", "ergn", "ergn_lstm", "local_frontier", "frontier")
+ORDER = ("random", "dqn", "dgn", "ergn", "ergn_lstm", "qmix", "vdn", "ippo", "mappo", "mappo_ergn",
+         "local_frontier", "frontier")
 PAPER = {"dqn": ("~300", "<10", "~-100"), "dgn": ("~500", "10-50", "~-60"),
          "ergn": ("~550", "10-50", "~-50"), "ergn_lstm": ("~600", ">50", "~-40")}
 COLUMNS = (("coverage_final", "cells @ last step"), ("coverage_100", "cells @ 100"),
@@ -112,9 +114,10 @@ def _cell(evals: list[dict], key: str, scale: float = 1.0) -> str:
 
 
 def _variant_label(cfg: dict) -> str:
-    """``dgn`` for ``recipe=default`` (and runs older than recipes), ``dgn [paper]`` else."""
+    """``dgn`` for ``recipe=default`` (and runs older than recipes), ``dgn [paper]`` else;
+    a PPO or QMIX run on a non-MLP body is named for both (``mappo_ergn``)."""
     recipe = cfg.get("recipe_name")
-    name = cfg["algo"]["name"]
+    name = policy_label(cfg["algo"])
     return name if recipe in (None, "default", "unnamed") else f"{name} [{recipe}]"
 
 
@@ -340,24 +343,6 @@ def make_ranking(roots: list[Path], out: Path, name: str, key: str = "coverage_f
         f"of 100 test episodes of one run.\n\n![{name}]({figure.name})\n\n{text}\n")
     print(table)
     return out / f"{name}.md", {"results": text, "seeds": ""}
-
-
-MARK_START, MARK_END = "<!-- results:start -->", "<!-- results:end -->"
-
-
-def inject(table: str, target: Path, name: str = "results", required: bool = True) -> bool:
-    """Replace the text between the ``<!-- NAME:start -->`` / ``<!-- NAME:end -->`` markers of
-    ``target`` with ``table``; without the markers, raise (``required``) or return False."""
-    start, end = f"<!-- {name}:start -->", f"<!-- {name}:end -->"
-    text = target.read_text()
-    if start not in text or end not in text:
-        if required:
-            raise ValueError(f"{target} has no {start} ... {end} markers")
-        return False
-    head, rest = text.split(start, 1)
-    _, tail = rest.split(end, 1)
-    target.write_text(f"{head}{start}\n{table}\n{end}{tail}")
-    return True
 
 
 def main(argv: list[str] | None = None) -> None:

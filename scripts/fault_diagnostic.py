@@ -22,11 +22,13 @@ from ergn_rl.policies.scripted import SCRIPTED, make_scripted_policy
 BINS = (0.0, 1.0, 4.0, 8.0, 15.0, float("inf"))
 
 
-def load(policy: str, episodes: int, seed: int):
-    """``(policy, env)`` for a checkpoint path or a scripted policy's name (paper scenario)."""
+def load(policy: str, episodes: int, seed: int, **env_overrides):
+    """``(policy, env)`` for a checkpoint path (its scenario) or a scripted policy's name (the
+    paper scenario), with ``env_overrides`` (scenario fields, e.g. ``uavs=20``) replacing
+    fields of it."""
     if policy not in SCRIPTED:
-        return load_policy(policy, [episodes], seed)
-    scenario = scenario_fields(compose_config([], "evaluate").env)
+        return load_policy(policy, [episodes], seed, **env_overrides)
+    scenario = {**scenario_fields(compose_config([], "evaluate").env), **env_overrides}
     env = make_env(scenario, episodes, "cpu", seed)
     return make_scripted_policy(policy, env.base_env), env
 

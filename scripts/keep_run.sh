@@ -8,6 +8,17 @@ PY=${PY:-.venv/bin/python}
 run=${1%/}; dst=$2
 mkdir -p "$dst"
 cp "$run/metrics.csv" "$run/config.yaml" "$run/selection.csv" "$dst/"
+# a resumed run names the checkpoint it resumed from: as the checkout names it, never absolute
+$PY - "$dst/config.yaml" <<'PYEOF'
+import re, sys
+from pathlib import Path
+from ergn_rl.evaluation.outputs import portable
+path = Path(sys.argv[1])
+text = path.read_text()
+new = re.sub(r"^resume: (/\S+)$", lambda m: f"resume: {portable(m.group(1))}", text, flags=re.M)
+if new != text:
+    path.write_text(new)
+PYEOF
 cp "$run/evaluation/summary.json" "$dst/evaluation_summary.json"
 cp "$run/evaluation/coverage_curve.csv" "$dst/evaluation_coverage_curve.csv"
 cp "$run/evaluation/episodes.csv" "$dst/evaluation_episodes.csv"

@@ -2,6 +2,7 @@
 switch's seeds land inside the 95 % interval of the same recipe's seeds?
 
     python scripts/learning_check.py REFERENCE_GLOB CANDIDATE_GLOB [--out FILE.md]
+        [--inject PAGE.md --name MARKERS]
 
 Each GLOB matches run folders that hold an evaluation summary (``evaluation_summary.json`` in
 a kept run, ``evaluation/summary.json`` in a run as trained), all evaluated under one protocol.
@@ -22,6 +23,7 @@ import json
 import sys
 from pathlib import Path
 
+from ergn_rl.evaluation.outputs import inject
 from ergn_rl.evaluation.stats import diff_ci, mean_ci
 
 METRICS = (("coverage_final", "cells @ 200"), ("repaired", "repaired"),
@@ -66,6 +68,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("reference")
     parser.add_argument("candidate")
     parser.add_argument("--out", type=Path, default=None, help="also write the table here")
+    parser.add_argument("--inject", type=Path, default=None,
+                        help="also write it between the <!-- NAME:start/end --> markers here")
+    parser.add_argument("--name", default="speed_check", help="the markers' NAME")
     args = parser.parse_args(argv)
     reference, candidate = summaries(args.reference), summaries(args.candidate)
     if len(reference) < 2 or not candidate:
@@ -78,6 +83,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{table}\n\n{verdict}")
     if args.out:
         args.out.write_text(f"{table}\n\n{verdict}\n")
+    if args.inject:
+        inject(f"{table}\n\n{verdict}", args.inject, name=args.name)
     return 0 if passed else 1
 
 

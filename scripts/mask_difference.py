@@ -5,7 +5,8 @@ episodes (what the mask can change at all).
     python scripts/mask_difference.py frontier --episodes 100      # a scripted policy
 
 Rolls the policy out greedily (the paper scenario for a scripted policy, the trained one for a
-checkpoint), rebuilds every live step's communication graph from the positions and statuses, and
+checkpoint), takes every live step's communication graph as the env emitted it (the adjacency
+the networks mask with: lost UAVs and dropped links out where those faults are on), and
 compares, row by row, :func:`ergn_rl.modules.rescue_mask` with :func:`ergn_rl.modules.plain_mask`
 (batched over all steps of all episodes). A row differs where a rescue group adds members that
 are not in communication range (a merged group) or drops in-range UAVs that are not in it.

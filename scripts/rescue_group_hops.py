@@ -5,10 +5,11 @@
     python scripts/rescue_group_hops.py frontier --episodes 100      # a scripted policy
 
 Rolls the policy out greedily with :func:`ergn_rl.evaluation.rollout` (the paper scenario for a
-scripted policy, the trained one for a checkpoint), rebuilds every step's communication graph
-from the positions (``distance <= comm_range``, faulty UAVs included, as the environment does) and
-the rescue groups from it and the statuses (:func:`ergn_rl.modules.rescue_components`), then
-prints, over all steps of all episodes:
+scripted policy, the trained one for a checkpoint), takes every step's communication graph
+as the environment emitted it (``distance <= comm_range``, faulty UAVs included; lost UAVs and
+dropped links out when those fault processes are on), builds the rescue groups from it and the
+statuses (:func:`ergn_rl.modules.rescue_components`), then prints, over all steps of all
+episodes:
 
 - the hop *diameter* of each rescue group (the largest hop distance between two members), and
 - each member's *eccentricity* (the largest hop distance from it to a member of its group: how far
@@ -23,6 +24,7 @@ from __future__ import annotations
 import torch
 from fault_diagnostic import load, policy_args  # the sibling script (scripts/ is on sys.path)
 
+from ergn_rl.envs.keys import ADJACENCY
 from ergn_rl.evaluation import rollout
 from ergn_rl.modules import rescue_components
 
@@ -87,16 +89,21 @@ def live_columns(coverage: torch.Tensor, cells: int) -> torch.Tensor:
     return live
 
 
+def rollout_graphs(policy, env) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(adjacency [M, N, N], status [M, N])`` of the M live steps of a greedy rollout: the
+    adjacency the env emitted, which the networks' masks use (in range, faulty UAVs included;
+    without lost UAVs and dropped links when ``loss_prob`` / ``link_drop`` are on)."""
+    traj, _ = rollout(policy, env, keys=(ADJACENCY,))
+    live = live_columns(traj.get("coverage"), env.base_env.config.size ** 2)
+    return traj.get("adjacency")[live], traj.get("status")[live]
+
+
 def live_graphs(doc: str):
     """The diagnostics' common start: parse the arguments, roll the policy out greedily and
     return ``(args, scenario, adjacency [M, N, N], status [M, N])`` over the M live steps."""
     args = policy_args(doc, episodes=100, seed=0)
     policy, env = load(args.policy, args.episodes, args.seed)
-    cfg = env.base_env.config
-    traj, _ = rollout(policy, env)
-    live = live_columns(traj.get("coverage"), cfg.size ** 2)
-    position, status = traj.get("position")[live], traj.get("status")[live]
-    return args, cfg, adjacency_from(position, cfg.comm_d2), status
+    return (args, env.base_env.config, *rollout_graphs(policy, env))
 
 
 def main() -> None:

@@ -4,7 +4,9 @@ in docs/environment.md.
 The reference (:class:`RefWorld`) is written for clarity, one world and one UAV at a time, straight
 from the rules; the vectorised environment must match it exactly (integers) or to float rounding
 (rewards, observations) on random small configurations (observation switches included) and random
-action sequences.
+action sequences. With the fault processes on (breakdowns, lost UAVs, broken links) the reference
+replays the draws the environment emits (``breakdown_draw``, ``loss_draw``, ``link_up``) and
+derives everything else from the rules.
 """
 
 from __future__ import annotations
@@ -28,11 +30,15 @@ SETTINGS = settings(max_examples=40, deadline=None, derandomize=True,
 class RefWorld:
     """One world, the rules of docs/environment.md written out literally."""
 
-    def __init__(self, cfg: dict, positions, energies):
+    def __init__(self, cfg: dict, positions, energies, link_up=None):
         self.cfg = cfg
         self.L = cfg["size"]
         self.pos = [tuple(int(v) for v in p) for p in positions]
         self.energy = [int(e) for e in energies]
+        self.status = [e > 0 for e in self.energy]  # its own state with the fault processes
+        self.lost = [False] * len(self.pos)
+        self.link_up = link_up  # [N][N] bools of the last link draw, None: every link up
+        self.breakdowns = self.n_lost = 0
         self.explored = np.zeros((self.L, self.L), dtype=bool)
         for p in self.pos:  # every UAV explores around itself at reset
             for c in self.square(p, cfg["explore_radius"]):
@@ -55,9 +61,11 @@ class RefWorld:
         d2 = (p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2
         return d2 <= float(rng) * float(rng)
 
-    def step(self, actions):
+    def step(self, actions, breakdown=None, loss=None, link_up=None):
+        """One step; ``breakdown`` / ``loss`` ([N] bools) and ``link_up`` ([N][N]) are the
+        environment's recorded draws (None: that process is off)."""
         cfg, n = self.cfg, len(self.pos)
-        healthy0 = [e > 0 for e in self.energy]
+        healthy0 = list(self.status)
         hits = [0] * n
         for i in range(n):  # 1. move
             if not healthy0[i]:
@@ -68,12 +76,23 @@ class RefWorld:
                 self.pos[i] = (x, y)
             else:
                 hits[i] = 1
-        for i in range(n):  # 2. spend
+        event = [False] * n
+        for i in range(n):  # 2. spend; 4. battery faults
             if healthy0[i]:
                 self.energy[i] = max(0, self.energy[i] - cfg["energy_cost"])
                 if self.energy[i] == 0:
-                    self.faults += 1
-        healthy1 = [e > 0 for e in self.energy]
+                    event[i] = True
+        healthy1 = [healthy0[i] and not event[i] for i in range(n)]
+        for i in range(n):  # 4b. breakdowns: a UAV healthy after the energy step, energy kept
+            if breakdown is not None and healthy1[i] and breakdown[i]:
+                healthy1[i] = False
+                event[i] = True
+                self.breakdowns += 1
+        for i in range(n):  # 4c. a fault event of this step is permanent where the draw says so
+            if loss is not None and event[i] and loss[i]:
+                self.lost[i] = True
+                self.n_lost += 1
+        self.faults += sum(event)
         explorers: dict = {}  # 3. explore
         for i in range(n):
             if healthy0[i]:
@@ -89,16 +108,18 @@ class RefWorld:
         rescued = [False] * n  # 4. rescue
         if cfg["rescue_energy"] > 0:
             for i in range(n):
-                if not healthy1[i] and any(
+                if not healthy1[i] and not self.lost[i] and any(
                     healthy1[j] and j != i and self.within(self.pos[i], self.pos[j],
                                                            cfg["rescue_range"])
                     for j in range(n)
                 ):
                     rescued[i] = True
             for i in range(n):
-                if rescued[i]:
-                    self.energy[i] = cfg["rescue_energy"]
+                if rescued[i]:  # a repair never takes energy away (a broken UAV keeps more)
+                    self.energy[i] = max(self.energy[i], cfg["rescue_energy"])
                     self.repaired += 1
+        self.status = [healthy1[i] or rescued[i] for i in range(n)]
+        self.link_up = link_up  # 9. the links of this step's observation
         glob = (self.coverage - self.L * self.L) / cfg["global_scale"]  # 5. reward
         reward = [cfg["new_cell_reward"] * share[i] - cfg["barrier_penalty"] * hits[i] + glob
                   for i in range(n)]
@@ -108,21 +129,28 @@ class RefWorld:
         return reward
 
     # 7. observe
+    def in_contact(self, i, j):
+        """i and j are other UAVs, neither lost, within comm_range (the link may be down)."""
+        return (i != j and not self.lost[i] and not self.lost[j]
+                and self.within(self.pos[i], self.pos[j], self.cfg["comm_range"]))
+
+    def link(self, i, j):
+        return self.link_up is None or bool(self.link_up[i][j])
+
     def adjacency(self):
         n = len(self.pos)
-        return np.array([[i != j and self.within(self.pos[i], self.pos[j], self.cfg["comm_range"])
-                          for j in range(n)] for i in range(n)])
+        return np.array([[self.in_contact(i, j) and self.link(i, j) for j in range(n)]
+                         for i in range(n)])
 
     def observation(self):
         cfg, L, n = self.cfg, self.L, len(self.pos)
         bits = max(1, math.ceil(math.log2(L))) if L > 1 else 1
         emax = max(cfg["energy_init"][1], cfg["rescue_energy"])
-        adj = self.adjacency()
         v, r = cfg["view_radius"], cfg["sense_radius"]
         rows = []
         for i in range(n):
             x, y = self.pos[i]
-            o = [self.energy[i] / emax, float(self.energy[i] > 0)]
+            o = [self.energy[i] / emax, float(self.status[i])]
             o += [float((x >> k) & 1) for k in range(bits - 1, -1, -1)]
             o += [float((y >> k) & 1) for k in range(bits - 1, -1, -1)]
             for dx in range(-v, v + 1):
@@ -134,8 +162,9 @@ class RefWorld:
             nb = [0.0] * (2 * per_status)
             far = [(sx, sy) for sx in (-1, 0, 1) for sy in (-1, 0, 1) if (sx, sy) != (0, 0)]
             for j in range(n):
-                if adj[i, j]:
-                    dx, dy = self.pos[j][0] - x, self.pos[j][1] - y
+                dx, dy = self.pos[j][0] - x, self.pos[j][1] - y
+                sensed = abs(dx) <= 1 and abs(dy) <= 1  # counted even when the link is down
+                if self.in_contact(i, j) and (sensed or self.link(i, j)):
                     sx, sy = int(np.sign(dx)), int(np.sign(dy))
                     if not near_offsets:  # the direction only, 4 = the same cell
                         k = (sx + 1) * 3 + (sy + 1)
@@ -143,7 +172,7 @@ class RefWorld:
                         k = (dx + 1) * 3 + (dy + 1)
                     else:  # far: the direction
                         k = 9 + far.index((sx, sy))
-                    nb[(0 if self.energy[j] > 0 else per_status) + k] += 1.0 / n
+                    nb[(0 if self.status[j] else per_status) + k] += 1.0 / n
             o += nb
             rects = [(x - r, x + r, y + 1, y + r), (x - r, x + r, y - r, y - 1),
                      (x - r, x - 1, y - r, y + r), (x + 1, x + r, y - r, y + r)]
@@ -154,7 +183,7 @@ class RefWorld:
             rb = cfg.get("beacon_radius", 0)
             for want in ((True, False) if rb else ()):  # nearest healthy, then nearest faulty
                 cand = [(dx * dx + dy * dy, j, dx, dy) for j in range(n) if j != i
-                        and (self.energy[j] > 0) == want
+                        and not self.lost[i] and not self.lost[j] and self.status[j] == want
                         for dx, dy in [(self.pos[j][0] - x, self.pos[j][1] - y)]
                         if dx * dx + dy * dy <= rb * rb]
                 _, _, dx, dy = min(cand) if cand else (0, 0, 0, 0)
@@ -169,7 +198,13 @@ def check_world(env_td, ref: RefWorld, reward=None, world=None, tol=1e-5):
     ag = td["agents"]
     assert ag["position"].tolist() == [list(p) for p in ref.pos]
     assert ag["energy"].tolist() == ref.energy
-    assert ag["status"].tolist() == [e > 0 for e in ref.energy]
+    assert ag["status"].tolist() == ref.status
+    if ("agents", "lost") in td.keys(True):
+        assert ag["lost"].tolist() == ref.lost and td["lost"].item() == ref.n_lost
+    else:
+        assert not any(ref.lost)
+    if "breakdowns" in td.keys():
+        assert td["breakdowns"].item() == ref.breakdowns
     assert (td["explored"].numpy() == ref.explored).all()
     assert td["coverage"].item() == ref.coverage == int(ref.explored.sum())
     assert td["repaired"].item() == ref.repaired
@@ -215,20 +250,32 @@ def given_state(cfg, batch, draw):
             torch.tensor(energy, dtype=torch.int64).view(batch, n))
 
 
+def recorded(td, name: str, w: int):
+    """The emitted draw ``("agents", name)`` of world ``w`` as lists, None when absent."""
+    key = ("agents", name)
+    return td[key][w].tolist() if key in td.keys(True) else None
+
+
 def reference_worlds(cfg: dict, td) -> list:
-    """One :class:`RefWorld` per world of ``td``, started from its positions and energies."""
+    """One :class:`RefWorld` per world of ``td``, started from its positions and energies (and
+    the link draw of the reset, when links can drop)."""
     return [RefWorld(cfg, td["agents", "position"][w].tolist(),
-                     td["agents", "energy"][w].tolist()) for w in range(td.batch_size[0])]
+                     td["agents", "energy"][w].tolist(), recorded(td, "link_up", w))
+            for w in range(td.batch_size[0])]
 
 
 def step_against_reference(env, td, refs: list, actions) -> None:
     """Step ``env`` and every reference world with each ``[B, N]`` action tensor of
-    ``actions``, checking every emitted value of every world after each step."""
+    ``actions`` (replaying the env's recorded fault draws), checking every emitted value of
+    every world after each step."""
     for act in actions:
         td["agents", "action"] = act
         stepped = env.step(td)
+        nxt = stepped["next"]
         for w, ref in enumerate(refs):
-            check_world(stepped["next"], ref, reward=ref.step(act[w].tolist()), world=w)
+            reward = ref.step(act[w].tolist(), recorded(nxt, "breakdown_draw", w),
+                              recorded(nxt, "loss_draw", w), recorded(nxt, "link_up", w))
+            check_world(nxt, ref, reward=reward, world=w)
         td = env.step_mdp(stepped)
 
 
@@ -253,6 +300,62 @@ def test_matches_reference(cfg, data):
     actions = (torch.tensor(data.draw(st.lists(st.integers(0, 4), min_size=n, max_size=n)))
                .view(batch, cfg["uavs"]) for _ in range(steps))
     step_against_reference(env, td, refs, actions)
+
+
+FAULT_VALUES = [0.0, 0.3, 1.0, (0.0, 0.6), (0.5, 1.0)]
+
+
+@st.composite
+def fault_configs(draw):
+    """:func:`configs` with the fault processes, at least one of them on."""
+    cfg = draw(configs())
+    names = ("fault_rate", "loss_prob", "link_drop")
+    on = draw(st.sampled_from(names))
+    for name in names:
+        values = FAULT_VALUES[1:] if name == on else FAULT_VALUES
+        cfg[name] = draw(st.sampled_from(values))
+    return cfg
+
+
+@SETTINGS
+@given(cfg=fault_configs(), data=st.data())
+def test_matches_reference_replaying_the_fault_draws(cfg, data):
+    """The fault processes on (breakdowns, losses, broken links, numbers or ranges): the
+    reference replays the emitted draws and equals the env in every other emitted value."""
+    batch = 2
+    env = UAVExplorationEnv(**cfg, batch_size=[batch], seed=data.draw(st.integers(0, 2**16)))
+    if data.draw(st.booleans()):
+        pos, energy = given_state(cfg, batch, data.draw)
+        td = env.reset(TensorDict({"agents": {"position": pos, "energy": energy}},
+                                  batch_size=[batch]), set_state=True)
+    else:
+        td = env.reset()
+    refs = reference_worlds(cfg, td)
+    for w in range(batch):
+        check_world(td, refs[w], world=w)
+    n = batch * cfg["uavs"]
+    actions = (torch.tensor(data.draw(st.lists(st.integers(0, 4), min_size=n, max_size=n)))
+               .view(batch, cfg["uavs"]) for _ in range(data.draw(st.integers(1, 14))))
+    step_against_reference(env, td, refs, actions)
+
+
+@pytest.mark.parametrize("rescue_range", [1.0, 2.0])
+def test_crowded_episodes_under_every_fault_match_reference(rescue_range):
+    """Long crowded episodes with all three processes on: many breakdowns, losses, rescues and
+    broken links, replayed by the reference."""
+    cfg = dict(size=6, uavs=12, max_steps=40, comm_range=3.0, explore_radius=0,
+               energy_init=(2, 8), energy_cost=1, rescue_range=rescue_range, rescue_energy=5,
+               new_cell_reward=10.0, barrier_penalty=10.0, global_scale=100.0, view_radius=1,
+               sense_radius=2, beacon_radius=3, fault_rate=(0.02, 0.2), loss_prob=0.3,
+               link_drop=(0.2, 0.8))
+    env = UAVExplorationEnv(**cfg, batch_size=[4], seed=6)
+    td = env.reset()
+    refs = reference_worlds(cfg, td)
+    gen = torch.Generator().manual_seed(2)
+    step_against_reference(env, td, refs,
+                           (torch.randint(0, 5, (4, 12), generator=gen) for _ in range(40)))
+    assert sum(r.breakdowns for r in refs) > 0 and sum(r.n_lost for r in refs) > 0
+    assert sum(r.repaired for r in refs) > 0
 
 
 @SETTINGS

@@ -87,3 +87,17 @@ def test_fault_diagnostic_counts_waits_and_distances_by_hand():
     assert stats["wait"].tolist() == [2.0]
     assert stats["nearest"].tolist() == [5.0, float("inf")]
     assert stats["healthy"].tolist() == [2.0, 2.0, 1.0, 0.0, 1.0]
+
+
+def test_printed_table_shows_the_fault_rows_only_where_measured():
+    from ergn_rl.evaluation.outputs import format_table
+
+    base = {k: 1.0 for k in ("coverage_final", "coverage_100", "full_step", "repaired", "faults",
+                             "healthy_100", "healthy_final", "episode_return")}
+    summary = {f"{k}_{s}": v for k, v in base.items() for s in ("mean", "std", "ci95")}
+    summary.update(full_fraction=0.0, episodes=4)
+    assert "lost UAVs" not in format_table(summary)
+    summary.update({f"lost_{s}": 2.5 for s in ("mean", "std", "ci95")})
+    line = next(x for x in format_table(summary).splitlines() if x.startswith("lost UAVs"))
+    assert line.split()[-3:] == ["2.50", "2.50", "2.50"]
+    assert "random breakdowns" not in format_table(summary)

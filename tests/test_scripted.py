@@ -287,3 +287,100 @@ def test_local_frontier_between_random_and_frontier():
              for name, policy in [("random", RandomPolicy(0)), ("frontier", FrontierExplorer()),
                                   ("local", LocalFrontierExplorer.from_env(env))]}
     assert cover["random"] + 10 < cover["local"] <= cover["frontier"] + 5
+
+
+# ------------------------------------------------------------------ under the env's fault processes
+LOST = ("agents", "lost")
+
+
+@PROPERTY
+@given(states(), st.integers(0, 2 ** 31 - 1))
+def test_frontier_takes_the_reference_decisions_with_lost_uavs(td, seed):
+    gen = torch.Generator().manual_seed(seed)
+    status = td["agents", "status"]
+    td["agents", "lost"] = ~status & (torch.rand(status.shape, generator=gen) < 0.5)
+    assert torch.equal(actions(FrontierExplorer(), td), actions(ReferenceFrontierExplorer(), td))
+
+
+def test_frontier_never_sends_a_rescuer_to_a_lost_uav():
+    # UAV 1 (healthy, at (3, 0)) is nearest to the lost UAV 0 at (1, 0): it ignores it and
+    # claims the faulty UAV 2 at (6, 0); without the lost flag it would fly left, to UAV 0
+    explored = torch.ones(1, 8, 8, dtype=torch.bool)
+    td = state(torch.tensor([[[1, 0], [3, 0], [6, 0]]]), torch.tensor([[False, True, False]]),
+               explored)
+    assert actions(FrontierExplorer(), td).tolist() == [[4, 2, 4]]
+    td["agents", "lost"] = torch.tensor([[True, False, False]])
+    for policy in (FrontierExplorer(), ReferenceFrontierExplorer()):
+        assert actions(policy, td).tolist() == [[4, 3, 4]]
+    td["agents", "lost"] = torch.tensor([[True, False, True]])  # nobody to rescue: hover
+    assert actions(FrontierExplorer(), td).tolist() == [[4, 4, 4]]
+
+
+def test_a_faulty_record_is_forgotten_only_over_a_link_that_is_up():
+    from ergn_rl.policies.knowledge import observe, record
+
+    # UAV 0 at (0, 0) recorded UAV 1 faulty at (0, 2) (in range 2); now it does not hear it
+    pos = torch.tensor([[[0, 0], [0, 2]]])
+    labels = torch.tensor([[0, 1]])  # two components: 0 does not hear 1
+    seen = torch.full((1, 2, 2), -1, dtype=torch.long)
+    seen[0, 0, 1] = record(torch.tensor(3), torch.tensor(2), torch.tensor(False), 25)
+    args = (labels, torch.tensor([4]), pos, torch.tensor([[True, False]]), 4, 5)
+    down = torch.tensor([[[False, False], [False, False]]])
+    up = torch.tensor([[[False, True], [True, False]]])
+    assert observe(seen.clone(), *args, link_up=down)[0, 0, 1] % 2 == 0  # still faulty
+    assert observe(seen.clone(), *args, link_up=up)[0, 0, 1] % 2 == 1  # gone (rescued or lost)
+    assert observe(seen.clone(), *args)[0, 0, 1] % 2 == 1  # no link draw: every link up
+
+
+def test_local_frontier_merges_only_over_links_that_are_up():
+    from ergn_rl.policies.knowledge import unpack_rows
+
+    kw = dict(size=8, uavs=4, comm_range=20.0, energy_init=(30, 30), max_steps=30,
+              batch_size=[2], seed=1)
+    for drop, shared in ((1.0, False), (0.0, True)):
+        env = UAVExplorationEnv(**kw, link_drop=drop)
+        local, td = LocalFrontierExplorer.from_env(env), env.reset()
+        visited = [[{tuple(p)} for p in w] for w in td["agents", "position"].tolist()]
+        for _ in range(8):
+            td = local(td)
+            maps = unpack_rows(td[LF_MAP], 8).view(2, 4, 64)
+            for w in range(2):
+                for i in range(4):
+                    own = {x * 8 + y for x, y in visited[w][i]}
+                    known = set(maps[w, i].nonzero().flatten().tolist())
+                    every = set().union(*({x * 8 + y for x, y in v} for v in visited[w]))
+                    assert known == (every if shared else own)
+            td = step_mdp(env.step(td))
+            for w, row in enumerate(td["agents", "position"].tolist()):
+                for i, p in enumerate(row):
+                    visited[w][i].add(tuple(p))
+
+
+@pytest.mark.parametrize("name", ["frontier", "local_frontier"])
+def test_scripted_baselines_run_under_every_fault_and_skip_lost_uavs(name):
+    env = UAVExplorationEnv(size=10, uavs=6, max_steps=40, energy_init=(5, 15), batch_size=[4],
+                            seed=3, fault_rate=0.05, loss_prob=0.5, link_drop=0.3)
+    policy, td = make_scripted_policy(name, env), env.reset()
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        for _ in range(40):
+            td = policy(td)
+            act, ag = td[ACTION], td["agents"]
+            assert (act[~ag["status"]] == 4).all()  # faulty and lost UAVs hover
+            td = step_mdp(env.step(td))
+    assert td["lost"].sum() > 0 and td["breakdowns"].sum() > 0
+
+
+def test_evaluation_reports_lost_uavs_and_breakdowns_apart_from_battery_faults():
+    from ergn_rl.evaluation import evaluate_policy
+
+    scenario = dict(size=8, uavs=4, max_steps=30, energy_init=(5, 12), fault_rate=0.05,
+                    loss_prob=0.5)
+    result = evaluate_policy(FrontierExplorer(), scenario, episodes=6, seed=0)
+    assert result.breakdowns is not None and result.lost is not None
+    assert (result.lost <= result.faults).all() and (result.breakdowns <= result.faults).all()
+    s = result.summary()
+    assert s["faults_mean"] == pytest.approx(s["breakdowns_mean"] + s["battery_faults_mean"])
+    assert s["breakdowns_mean"] > 0 and s["lost_mean"] > 0
+    plain = evaluate_policy(FrontierExplorer(), dict(size=8, uavs=4, max_steps=30), episodes=2)
+    assert plain.breakdowns is None and not any(k.startswith(("lost", "breakdowns"))
+                                                for k in plain.summary())

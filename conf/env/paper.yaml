@@ -20,4 +20,8 @@ beacon_radius: 15      # reach of the nearest-healthy / nearest-faulty UAV beaco
                        # (0: off; they reach past comm_range, so lost UAVs stay findable)
 frontier_sensors: true # the 4 unexplored-fraction sensors in the observation (false: left out, no summed-area table)
 near_offsets: true     # neighbours within one cell at their exact offset + 8 far directions (false: 8 directions + same cell)
+fault_rate: 0.0        # per-step probability that a healthy UAV breaks down (energy kept, faulty until rescued);
+                       # a number or [low, high] drawn per world at each reset; 0: off (the paper's battery faults only)
+loss_prob: 0.0         # probability that a fault event (either cause) is permanent: the UAV is lost; number or [low, high]
+link_drop: 0.0         # per-step probability that a pair within comm_range is out of contact; number or [low, high]
 batch: 32              # worlds stepped in parallel by one vectorised environment

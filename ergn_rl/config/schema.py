@@ -8,7 +8,8 @@ allowed). :func:`validate_config` walks it, then runs the few checks that relate
 
 The scenario fields (``env.*`` but ``batch``) belong to the environment, which validates them
 itself (:func:`ergn_rl.envs.validate_config`): they are checked here by calling it, so their
-rules stay in one place too. ``algo.*`` of a scripted baseline has only ``name``.
+rules stay in one place too. ``algo.*`` of a scripted baseline has only ``name``; the fields
+of one training algorithm (``algo.body``, ``algo.ppo.*`` ...) are in :data:`ALGO_FIELDS`.
 """
 
 from __future__ import annotations
@@ -22,7 +23,14 @@ from omegaconf import DictConfig, OmegaConf
 
 from ergn_rl.envs import validate_config as validate_scenario
 from ergn_rl.envs.factory import scenario_fields
-from ergn_rl.policies.factory import LSTM_CELLS, LSTM_POSITIONS, VARIANTS
+from ergn_rl.policies.factory import (
+    BODIES,
+    LSTM_CELLS,
+    LSTM_POSITIONS,
+    POLICY_GRADIENT,
+    VALUE_DECOMPOSITION,
+    VARIANTS,
+)
 from ergn_rl.policies.scripted import SCRIPTED
 
 
@@ -73,7 +81,7 @@ def one_of(*options) -> Field:
 
 
 BOOL = one_of(True, False)
-LEARNED, BASELINES = VARIANTS, tuple(SCRIPTED)
+LEARNED, BASELINES = VARIANTS + VALUE_DECOMPOSITION + POLICY_GRADIENT, tuple(SCRIPTED)
 RECIPE_FIELD = Field(lambda x: isinstance(x, str) and x.isidentifier(), "a recipe name")
 
 #: the training config's fields (``algo.*`` of the learned variants included)
@@ -146,6 +154,32 @@ FIELDS: dict[str, Field] = {
     "logger.project": Field(lambda x: isinstance(x, str), "a name"),
     "logger.mode": one_of("offline", "online", "disabled"),
     "eval.episodes": int_at_least(0),
+}
+
+_BODY = {"algo.body": one_of(*BODIES), "algo.skip": BOOL}
+_PPO = {
+    "algo.ppo.gamma": number_in(0, 1),
+    "algo.ppo.lmbda": number_in(0, 1),
+    "algo.ppo.clip_epsilon": number_in(0, 1, low_open=True),
+    "algo.ppo.entropy_coef": non_negative(),
+    "algo.ppo.critic_coef": non_negative(),
+    "algo.ppo.clip_value": positive(nullable=True),
+    "algo.ppo.loss_critic": one_of("l2", "smooth_l1", "l1"),
+    "algo.ppo.value_norm": one_of("popart", "none"),
+    "algo.ppo.epochs": int_at_least(1),
+    "algo.ppo.minibatches": int_at_least(1),
+    "algo.ppo.lr": positive(),
+    "algo.ppo.adam_eps": positive(),
+    "algo.ppo.max_grad_norm": positive(nullable=True),
+    "algo.ppo.critic_hidden": int_at_least(1),
+    "algo.ppo.critic_depth": int_at_least(1),
+}
+#: the fields only some training algorithms have (required for them, checked when present)
+ALGO_FIELDS: dict[str, dict[str, Field]] = {
+    "qmix": {**_BODY, "algo.mixing_embed_dim": int_at_least(1)},
+    "vdn": _BODY,
+    "mappo": {**_BODY, **_PPO},
+    "ippo": {**_BODY, **_PPO},
 }
 
 #: the evaluation config's own fields (``env.*`` and ``algo.name`` as above)
@@ -268,20 +302,45 @@ def check_prioritized_available() -> None:
         ) from None
 
 
+def _check_value_decomposition(cfg: DictConfig) -> None:
+    """``qmix`` / ``vdn``: ``QMixerLoss`` has no large-margin term and trains on single
+    transitions."""
+    name = cfg.algo.name
+    if name not in VALUE_DECOMPOSITION:
+        return
+    check(not cfg.td.margin_coef, "td.margin_coef", cfg.td.margin_coef,
+          f"0 with algo={name} (QMixerLoss has no large-margin term; use a recipe without it, "
+          "e.g. recipe=default)")
+    check(cfg.replay.seq_len == 1, "replay.seq_len", cfg.replay.seq_len,
+          f"1 with algo={name} (QMIX / VDN train on single transitions)")
+
+
+def _check_ppo_minibatches(cfg: DictConfig) -> None:
+    """``mappo`` / ``ippo``: every minibatch holds at least one world-step."""
+    if cfg.algo.name not in POLICY_GRADIENT:
+        return
+    k = cfg.algo.ppo.minibatches
+    check(k <= cfg.loop.frames_per_batch, "algo.ppo.minibatches", k,
+          f"an integer in [1, loop.frames_per_batch={cfg.loop.frames_per_batch}]")
+
+
 CROSS_CHECKS = (_check_heads, _check_epsilon, _check_sequences, _check_margin,
-                _check_optional_backends)
+                _check_value_decomposition, _check_ppo_minibatches, _check_optional_backends)
 
 
 def validate_config(cfg: DictConfig) -> None:
-    """Validate a training config: every field of :data:`FIELDS`, the scenario, then the
-    checks that relate fields. Raises :class:`ConfigError` naming the first bad field."""
+    """Validate a training config: every field of :data:`FIELDS` (and of the algorithm's
+    :data:`ALGO_FIELDS`), the scenario, then the checks that relate fields. Raises
+    :class:`ConfigError` naming the first bad field."""
     check_fields(cfg, FIELDS)
+    own = ALGO_FIELDS.get(cfg.algo.name, {})
+    check_fields(cfg, own)
     check_scenario(cfg.env)
     if cfg.algo.name in BASELINES:
         return
-    missing = [name for name in FIELDS if OmegaConf.select(cfg, name, default="<absent>")
-               == "<absent>" and name.split(".")[0] not in ("collector", "logger", "resume",
-                                                             "overwrite")]
+    missing = [name for name in (*FIELDS, *own)
+               if OmegaConf.select(cfg, name, default="<absent>") == "<absent>"
+               and name.split(".")[0] not in ("collector", "logger", "resume", "overwrite")]
     check(not missing, missing[0] if missing else "", None,
           "a value (is a recipe selected? e.g. recipe=default)")
     resolve_device(cfg.device)

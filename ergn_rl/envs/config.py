@@ -3,8 +3,9 @@
 Every check raises :class:`ValueError` naming the field and what is allowed. Integers are never
 silently truncated: ``1.5`` is an error, ``2.0`` is accepted as ``2``. Switches are real booleans
 (``true | false``; ``0``, ``1`` and strings are refused). Hydra's ``ListConfig`` (and any other
-sequence) is accepted for ``energy_init``. The observation's layout and length follow from six
-fields (:func:`observation_layout`, :func:`observation_dim`).
+sequence) is accepted for ``energy_init`` and for the ranges of the three fault probabilities
+(``fault_rate``, ``loss_prob``, ``link_drop``: a number or ``[low, high]``). The observation's
+layout and length follow from six fields (:func:`observation_layout`, :func:`observation_dim`).
 """
 
 from __future__ import annotations
@@ -87,6 +88,29 @@ def _range_text(low, high) -> str:
     if high is not None:
         return f"<= {high}"
     return ""
+
+
+PROBABILITY = "a probability in [0, 1] or a range [low, high] with 0 <= low <= high <= 1"
+
+
+def _as_probability(name: str, value) -> tuple[float, float]:
+    """A fault probability: a number ``p`` -> ``(p, p)``, a range ``[low, high]`` -> itself,
+    each in ``[0, 1]``; else a ValueError naming ``name``."""
+    if isinstance(value, (str, bytes)) or value is None or isinstance(value, bool):
+        raise ValueError(f"{name} must be {PROBABILITY}, got {value!r}")
+    if isinstance(value, torch.Tensor):
+        value = value.tolist()
+    items = list(value) if hasattr(value, "__iter__") else [value, value]
+    if len(items) != 2:
+        raise ValueError(f"{name} must be {PROBABILITY}, got {len(items)} value(s): {items!r}")
+    out = []
+    for v in items:
+        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not 0.0 <= float(v) <= 1.0:
+            raise ValueError(f"{name} must be {PROBABILITY}, got {value!r}")
+        out.append(float(v))
+    if out[0] > out[1]:
+        raise ValueError(f"{name} must be {PROBABILITY}, got a reversed range {items!r}")
+    return out[0], out[1]
 
 
 def _sq_threshold(r: float, cap: int) -> int:
@@ -191,6 +215,27 @@ class EnvConfig:
     beacon_radius: int = 0
     frontier_sensors: bool = True
     near_offsets: bool = True
+    fault_rate: tuple[float, float] = (0.0, 0.0)
+    loss_prob: tuple[float, float] = (0.0, 0.0)
+    link_drop: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def breakdowns_on(self) -> bool:
+        """``fault_rate`` is configured (its upper end is > 0): breakdowns are drawn."""
+        return self.fault_rate[1] > 0
+
+    @property
+    def losses_on(self) -> bool:
+        return self.loss_prob[1] > 0
+
+    @property
+    def link_drops_on(self) -> bool:
+        return self.link_drop[1] > 0
+
+    @property
+    def faults_on(self) -> bool:
+        """Any of the three fault processes is on (the env then keeps a status of its own)."""
+        return self.breakdowns_on or self.losses_on or self.link_drops_on
 
     @property
     def n_cells(self) -> int:
@@ -267,6 +312,9 @@ def validate_config(
     beacon_radius=0,
     frontier_sensors=True,
     near_offsets=True,
+    fault_rate=0.0,
+    loss_prob=0.0,
+    link_drop=0.0,
 ) -> EnvConfig:
     """Check every field; returns an :class:`EnvConfig` or raises ``ValueError``."""
     size = _as_int("size", size, low=1)
@@ -298,4 +346,7 @@ def validate_config(
         sense_radius=sense_radius, position_bits=bits, batch_size=batch_size,
         comm_d2=_sq_threshold(comm_range, cap), rescue_d2=_sq_threshold(rescue_range, cap),
         beacon_radius=beacon_radius, frontier_sensors=frontier_sensors, near_offsets=near_offsets,
+        fault_rate=_as_probability("fault_rate", fault_rate),
+        loss_prob=_as_probability("loss_prob", loss_prob),
+        link_drop=_as_probability("link_drop", link_drop),
     )

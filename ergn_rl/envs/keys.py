@@ -8,6 +8,10 @@ imports them from here (``from ergn_rl.envs.keys import OBSERVATION, Action``).
 | ``STATUS``              | ``("agents", "status")``                | [*B, N] bool (healthy)     |
 | ``ENERGY``              | ``("agents", "energy")``                | [*B, N] int64              |
 | ``POSITION``            | ``("agents", "position")``              | [*B, N, 2] int64 (x, y)    |
+| ``LOST``                | ``("agents", "lost")``                  | [*B, N] bool (loss_prob)   |
+| ``LINK_UP``             | ``("agents", "link_up")``               | [*B, N, N] bool (link_drop)|
+| ``BREAKDOWN_DRAW``      | ``("agents", "breakdown_draw")``        | [*B, N] bool (fault_rate)  |
+| ``LOSS_DRAW``           | ``("agents", "loss_draw")``             | [*B, N] bool (loss_prob)   |
 | ``ACTION``              | ``("agents", "action")``                | [*B, N] int64              |
 | ``REWARD``              | ``("agents", "reward")``                | [*B, N, 1] float32         |
 | ``ACTION_VALUE``        | ``("agents", "action_value")``          | [*B, N, 5] float32         |
@@ -31,6 +35,10 @@ ADJACENCY = (GROUP, "adjacency")
 STATUS = (GROUP, "status")
 ENERGY = (GROUP, "energy")
 POSITION = (GROUP, "position")
+LOST = (GROUP, "lost")  # the fault processes' keys: only when the process is on
+LINK_UP = (GROUP, "link_up")
+BREAKDOWN_DRAW = (GROUP, "breakdown_draw")
+LOSS_DRAW = (GROUP, "loss_draw")
 ACTION = (GROUP, "action")
 REWARD = (GROUP, "reward")
 ACTION_VALUE = (GROUP, "action_value")

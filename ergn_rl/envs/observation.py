@@ -137,9 +137,14 @@ def frontier_tables(xs: torch.Tensor, ys: torch.Tensor, size: int, reach: int):
     return corners, sign, inv_area
 
 
-def pair_code_table(size: int, comm_d2: int, rescue_d2: int, near_offsets: bool) -> torch.Tensor:
+def pair_code_table(size: int, comm_d2: int, rescue_d2: int, near_offsets: bool,
+                    link_down: bool = False) -> torch.Tensor:
     """``[2 * (2L-1)^2]`` uint8 pair codes indexed by the relative position of j seen from i,
     ``rel = (dx + L-1) * (2L-1) + (dy + L-1)``, plus ``(2L-1)^2`` when j cannot rescue.
+
+    ``link_down``: the codes of a pair whose link is down: only a neighbour at most one cell
+    away in x and in y (*sensed*) keeps its bucket; the ``RESCUER`` bit is kept (a rescue is
+    contact, not communication).
 
     Within ``comm_range`` the code is j's neighbour bucket: with ``near_offsets`` the exact
     offset ``(dx+1)*3 + (dy+1)`` when ``max(|dx|, |dy|) <= 1``, else ``NEAR`` + the far direction
@@ -160,8 +165,18 @@ def pair_code_table(size: int, comm_d2: int, rescue_d2: int, near_offsets: bool)
     else:
         direction, not_neighbour = sign9, 2 * 9
     direction = torch.where(d2 <= comm_d2, direction, not_neighbour)
+    if link_down:
+        direction = torch.where((rx.abs() <= 1) & (ry.abs() <= 1), direction, not_neighbour)
     near = d2 <= rescue_d2
     return torch.cat([direction + RESCUER * near, direction]).to(torch.uint8)
+
+
+def extend_pair_table(table: torch.Tensor, half: int, down: torch.Tensor, none) -> torch.Tensor:
+    """The ``[12 * half]`` table of an env with lost UAVs or broken links, from a ``[2 * half]``
+    table indexed by ``rel`` (:func:`pair_code_table` or the beacon keys): ``rel`` as is, then
+    ``+ 2 half`` for a pair whose link is down (``down``), then ``none`` for every ``rel`` shifted
+    by ``4 half`` or ``8 half`` (one or both UAVs lost)."""
+    return torch.cat([table, down, torch.full((8 * half,), none, dtype=table.dtype)])
 
 
 def beacon_tables(size: int, n_uavs: int, radius: int):
@@ -222,6 +237,8 @@ class ObservationTables:
         self._pair_tables(cfg, xs, ys, device)
         if cfg.beacon_radius > 0:
             key, values, none, shift = beacon_tables(size, cfg.uavs, cfg.beacon_radius)
+            if self.extended:  # beacons do not need the link; a lost UAV sends none
+                key = extend_pair_table(key, self.rel_span, down=key, none=none)
             self.beacon_key, self.beacon_values = key.to(device), values.to(device)
             self.beacon_j_mask = (1 << shift) - 1
             self.beacon_none = none
@@ -237,8 +254,16 @@ class ObservationTables:
         u = xs * span + ys
         keys = torch.stack([u, u + self.rel_const, u + self.rel_const + self.rel_span], 1)
         self.pair_keys = keys.to(torch.int32).to(device)
-        self.pair_code = pair_code_table(cfg.size, cfg.comm_d2, cfg.rescue_d2,
-                                         cfg.near_offsets).to(device)
+        code = pair_code_table(cfg.size, cfg.comm_d2, cfg.rescue_d2, cfg.near_offsets)
+        # lost UAVs and broken links: regions of the tables read at shifted ``rel`` (see
+        # :meth:`ObservationBuilder.pair_codes`)
+        self.extended = cfg.losses_on or cfg.link_drops_on
+        self.link_shift, self.lost_shift = 2 * self.rel_span, 4 * self.rel_span
+        if self.extended:
+            code = extend_pair_table(code, self.rel_span, down=pair_code_table(
+                cfg.size, cfg.comm_d2, cfg.rescue_d2, cfg.near_offsets, link_down=True),
+                none=self.not_neighbour)
+        self.pair_code = code.to(device)
 
 
 class ObservationBuilder:
@@ -265,18 +290,30 @@ class ObservationBuilder:
             self.j_index = torch.arange(n, dtype=t.beacon_key.dtype, device=device)
         self.sat_w = t.sat_stride
 
-    def pair_codes(self, cell: torch.Tensor, rescuer: torch.Tensor | None) -> torch.Tensor:
+    def pair_codes(self, cell: torch.Tensor, rescuer: torch.Tensor | None, lost=None,
+                   link_up=None) -> torch.Tensor:
         """Pair codes ``[W*N*N]`` uint8 (row i, column j) for UAVs on ``cell`` (``[W*N]``):
         neighbour bucket or ``not_neighbour``, plus RESCUER where j is a ``rescuer`` (``[W*N]``
         bool, None: nobody) within rescue_range. Diagonal: ``not_neighbour``.
+
+        With the extended tables (lost UAVs or broken links on): ``lost`` ``[W*N]`` bool moves
+        a lost UAV's keys by ``lost_shift`` (so its row and column read ``not_neighbour``), and
+        ``link_up`` ``[W, N, N]`` bool moves a pair whose link is down by ``link_shift`` (only
+        the sensed near offsets and the RESCUER bit stay).
         """
         t, W, N = self.t, self.W, self.N
         keys = t.pair_keys.index_select(0, cell).view(W, N, 3)
+        ui = keys[..., 0]
         if rescuer is None:
             uj = keys[..., 2]
         else:
             uj = torch.where(rescuer.view(W, N), keys[..., 1], keys[..., 2])
-        torch.sub(uj.unsqueeze(1), keys[..., 0].unsqueeze(2), out=self.rel)
+        if lost is not None:
+            shift = lost.view(W, N).to(torch.int32).mul_(t.lost_shift)
+            ui, uj = ui - shift, uj + shift
+        torch.sub(uj.unsqueeze(1), ui.unsqueeze(2), out=self.rel)
+        if link_up is not None:
+            torch.add(self.rel, ~link_up, alpha=t.link_shift, out=self.rel)
         code = torch.index_select(t.pair_code, 0, self.rel.view(-1), out=self.code8)
         code.view(W, N, N).diagonal(dim1=1, dim2=2).fill_(t.not_neighbour)
         return code
@@ -348,7 +385,9 @@ class ObservationBuilder:
         Reads the relative-position keys ``self.rel`` of the last :meth:`pair_codes` call, which
         must have been for the same cells. Per pair ``key = d2 << shift | j`` (see
         :func:`beacon_tables`; ``none`` out of reach and for oneself): the minimum over the j of
-        one status is the nearest UAV of that status, ``j`` its low bits.
+        one status is the nearest UAV of that status, ``j`` its low bits. With the extended
+        tables a lost UAV's pairs read ``none`` (it neither sends nor receives a beacon) and a
+        pair whose link is down reads as if it were up.
         """
         t, W, N = self.t, self.W, self.N
         key = t.beacon_key.index_select(0, self.rel.view(-1)).view(W, N, N).add_(self.j_index)
@@ -359,6 +398,8 @@ class ObservationBuilder:
         lost = best >= t.beacon_none
         j = best.bitwise_and_(t.beacon_j_mask).to(torch.int64)  # 0 when nothing is in reach
         rel = torch.gather(self.rel, 2, j).view(W * N, 2)
+        if t.extended:  # back to the first region (only found UAVs' offsets are read)
+            rel = rel.remainder(2 * t.rel_span)
         row = torch.add(rel, lost.view(W * N, 2), alpha=2 * t.rel_span)
         values = t.beacon_values.index_select(0, row.view(-1)).view(W * N, 2, 3)
         out.view(W * N, 2, 3).copy_(values)

@@ -22,7 +22,8 @@ action                 ``Discrete(5)``: 0 forward (y+1), 1 backward (y-1), 2 lef
 reward                 float: the env's per-UAV reward
 terminated, truncated  the same for every agent: every cell explored / ``max_steps`` reached
 info                   ``status`` (bool, True healthy), ``energy`` (int), ``position`` (int64
-                       ``[2]``, ``(x, y)``), ``adjacency`` (bool ``[N]``, the adjacency row)
+                       ``[2]``, ``(x, y)``), ``adjacency`` (bool ``[N]``, the adjacency row);
+                       with ``loss_prob`` on also ``lost`` (bool; a lost UAV stays an agent)
 state()                float32 ``[L*L + 4N]``: explored map (``x * L + y``, 0/1), positions
                        (``x0, y0, x1, y1, ..``), energies, statuses (0/1); see ``state_layout``
 =====================  ============================================================================
@@ -41,6 +42,7 @@ from .keys import (
     ADJACENCY,
     ENERGY,
     GROUP,
+    LOST,
     NUM_ACTIONS,
     OBSERVATION,
     POSITION,
@@ -190,8 +192,13 @@ class UAVParallelEnv(ParallelEnv):
         energy = td.get(ENERGY)[0].tolist()
         position = td.get(POSITION)[0].numpy().copy()
         adjacency = td.get(ADJACENCY)[0].numpy().copy()
-        return {a: {"status": status[i], "energy": energy[i], "position": position[i],
-                    "adjacency": adjacency[i]} for i, a in enumerate(self.possible_agents)}
+        infos = {a: {"status": status[i], "energy": energy[i], "position": position[i],
+                     "adjacency": adjacency[i]} for i, a in enumerate(self.possible_agents)}
+        lost = td.get(LOST, None)
+        if lost is not None:  # env.loss_prob on: lost UAVs stay agents, flagged here
+            for a, flag in zip(self.possible_agents, lost[0].tolist()):
+                infos[a]["lost"] = flag
+        return infos
 
 
 def _observation_box(env: UAVExplorationEnv) -> spaces.Box:

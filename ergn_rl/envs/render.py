@@ -139,8 +139,10 @@ def render_frame(
     repaired: int,
     faults: int,
     cell_px: int | None = None,
+    status: np.ndarray | None = None,
 ) -> np.ndarray:
-    """One world as ``np.uint8 [H, W, 3]``; ``explored`` is ``[L, L]`` indexed ``[x, y]``."""
+    """One world as ``np.uint8 [H, W, 3]``; ``explored`` is ``[L, L]`` indexed ``[x, y]``;
+    ``status`` (``[N]`` bool, healthy) defaults to ``energy > 0``."""
     size = explored.shape[0]
     cs = int(cell_px) if cell_px else int(np.clip(600 // size, 6, 32))
     map_px = size * cs
@@ -156,7 +158,7 @@ def render_frame(
     pos = np.asarray(positions, dtype=np.int64)
     n = pos.shape[0]
     energy = np.asarray(energy, dtype=np.int64)
-    healthy = energy > 0
+    healthy = energy > 0 if status is None else np.asarray(status, bool)
 
     def centre(i):
         return ((size - 1 - pos[i, 1]) * cs + cs / 2.0, pos[i, 0] * cs + cs / 2.0)

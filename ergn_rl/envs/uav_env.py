@@ -35,10 +35,17 @@ class _State:
     """The state of all worlds (flattened batch ``W``): cells ``[W, N]`` (``x * L + y``), energies
     ``[W, N]``, the explored maps ``[W, L*L+1]`` int8 (last: off-map marker -1), the summed-area
     tables of the unexplored cells ``[W, L+1, L+1]`` (``None`` without the frontier features),
-    counters and flags ``[W, 1]``."""
+    counters and flags ``[W, 1]``.
+
+    With a fault process on (``None`` otherwise): ``status`` ``[W, N]`` bool (healthy; its own
+    state, no longer ``energy > 0``), ``rates`` ``[3, W, 1]`` float32 (this episode's
+    ``fault_rate``, ``loss_prob``, ``link_drop`` per world); with ``loss_prob``: ``lost``
+    ``[W, N]`` bool and the counter ``n_lost``; with ``fault_rate``: the counter
+    ``breakdowns``; with ``link_drop``: ``link_up`` ``[W, N, N]`` bool (the last link draw)."""
 
     __slots__ = ("cell", "energy", "map", "work", "sat", "coverage", "repaired", "faults", "t",
-                 "terminated", "truncated")
+                 "terminated", "truncated", "status", "rates", "lost", "n_lost", "breakdowns",
+                 "link_up")
 
 
 class UAVExplorationEnv(EnvBase):
@@ -59,6 +66,9 @@ class UAVExplorationEnv(EnvBase):
             the nearest healthy and the nearest faulty other UAV (0: no beacons).
         position_bits: bits of the binary x and y codes (``None``: ``ceil(log2 size)``). A larger
             value lets one policy run on larger maps (6 bits: up to 64 x 64).
+        fault_rate, loss_prob, link_drop: the three fault processes (random breakdowns, lost
+            UAVs, broken links), each a probability or a range ``[low, high]`` drawn per world
+            at each reset; 0 (the default) is off and leaves the env exactly as without them.
         batch_size: the worlds stepped together: ``()``, an int, or a sequence of ints.
         device: where every tensor lives (CPU or CUDA, unchanged code); :meth:`to` moves it.
         seed: seeds the private generator (``None``: drawn from torch's global generator). It
@@ -74,6 +84,10 @@ class UAVExplorationEnv(EnvBase):
     ``"truncated"`` bool ``[*B, 1]``, ``"explored"`` bool ``[*B, L, L]`` indexed ``[x, y]``,
     ``"coverage"``, ``"repaired"``, ``"faults"`` int64 ``[*B, 1]``. Input: ``("agents",
     "action")`` int64 ``[*B, N]`` in ``0..4`` (a one-hot ``[*B, N, 5]`` is accepted too).
+    Only with their fault process on: ``("agents", "breakdown_draw")``, ``"breakdowns"``,
+    ``"fault_rate"`` (``fault_rate``); ``("agents", "lost")``, ``("agents", "loss_draw")``,
+    ``"lost"``, ``"loss_prob"`` (``loss_prob``); ``("agents", "link_up")`` ``[*B, N, N]``,
+    ``"link_drop"`` (``link_drop``): see ``docs/environment.md``, Keys.
 
     Observation layout (float32, per UAV; 59 values at the defaults): energy / max(energy_init[1],
     rescue_energy) (1); status 0/1 (1); x in binary, MSB first (ceil(log2 L), 5); y likewise (5);
@@ -115,6 +129,9 @@ class UAVExplorationEnv(EnvBase):
         beacon_radius: int = 0,
         frontier_sensors: bool = True,
         near_offsets: bool = True,
+        fault_rate=0.0,
+        loss_prob=0.0,
+        link_drop=0.0,
         batch_size=(),
         device="cpu",
         seed: int | None = None,
@@ -128,6 +145,7 @@ class UAVExplorationEnv(EnvBase):
             global_scale=global_scale, view_radius=view_radius, sense_radius=sense_radius,
             position_bits=position_bits, batch_size=batch_size, beacon_radius=beacon_radius,
             frontier_sensors=frontier_sensors, near_offsets=near_offsets,
+            fault_rate=fault_rate, loss_prob=loss_prob, link_drop=link_drop,
         )
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -211,6 +229,12 @@ class UAVExplorationEnv(EnvBase):
         work_dtype = torch.int8 if self._small_ids else torch.int32
         self._entry_ids = (torch.arange(N * K, device=dev) + 2).to(work_dtype).expand(W, N * K)
         self._builder = ObservationBuilder(t, W, dev)
+        if cfg.link_drops_on:  # entry [i, j] of [N, N] -> its pair i < j (row-major), the
+            iu = torch.triu_indices(N, N, 1)  # diagonal -> one more (False) column
+            self._n_pairs = P = iu.shape[1]
+            pair_of = torch.full((N * N,), P, dtype=torch.int64)
+            pair_of[iu[0] * N + iu[1]] = pair_of[iu[1] * N + iu[0]] = torch.arange(P)
+            self._pair_of = pair_of.to(dev)
         if t.frontier:
             self._sat_ac = torch.empty(W * N * K, 2 * (L + 1), device=dev)
 
@@ -233,6 +257,7 @@ class UAVExplorationEnv(EnvBase):
             faults=Unbounded((*B, 1), dtype=torch.int64, device=dev),
             shape=B, device=dev,
         )
+        self._add_fault_specs(self.observation_spec)
         self.action_spec = Composite(
             agents=Composite(
                 action=Categorical(N_ACTIONS, agent_shape, dtype=torch.int64, device=dev),
@@ -264,6 +289,28 @@ class UAVExplorationEnv(EnvBase):
             shape=B, device=dev,
         )
 
+    def _add_fault_specs(self, spec: Composite) -> None:
+        """The keys of the fault processes that are on (``docs/environment.md``, Keys)."""
+        cfg, dev = self.config, self.device
+        B, N = tuple(cfg.batch_size), cfg.uavs
+        agents = spec["agents"]
+
+        def flag(*shape):
+            return Categorical(2, shape, dtype=torch.bool, device=dev)
+
+        def world(dtype):
+            return Unbounded((*B, 1), dtype=dtype, device=dev)
+
+        if cfg.breakdowns_on:
+            agents["breakdown_draw"] = flag(*B, N)
+            spec["breakdowns"], spec["fault_rate"] = world(torch.int64), world(torch.float32)
+        if cfg.losses_on:
+            agents["lost"], agents["loss_draw"] = flag(*B, N), flag(*B, N)
+            spec["lost"], spec["loss_prob"] = world(torch.int64), world(torch.float32)
+        if cfg.link_drops_on:
+            agents["link_up"] = flag(*B, N, N)
+            spec["link_drop"] = world(torch.float32)
+
     def _init_state(self) -> None:
         W, N, C, L, dev = self._W, self._N, self._C, self._L, self.device
         self._s = _State()  # plain attributes: nn.Module.__setattr__ is slow in the step
@@ -277,12 +324,33 @@ class UAVExplorationEnv(EnvBase):
                        if self._tables.frontier else None)
         zero = torch.zeros(W, 1, dtype=torch.int64, device=dev)
         self._s.coverage, self._s.repaired, self._s.faults, self._s.t = zero, zero, zero, zero
+        self._init_fault_state()
         false = torch.zeros(W, 1, dtype=torch.bool, device=dev)
         self._s.terminated, self._s.truncated = false, false
         # a placeholder state (no random draw, so that the seed's first episode is the first reset)
         cell = torch.arange(N, device=dev).expand(W, N)
         energy = torch.full((W, N), self.config.energy_high, dtype=torch.int64, device=dev)
-        self._reset_worlds(None, cell, energy)
+        self._reset_worlds(None, cell, energy, draw_faults=False)
+
+    def _init_fault_state(self) -> None:
+        """The state slots of the fault processes that are on (see :class:`_State`); ``None``
+        for the others, so that an env without faults keeps today's state."""
+        cfg, W, N, dev = self.config, self._W, self._N, self.device
+        s = self._s
+        s.status = s.rates = s.lost = s.n_lost = s.breakdowns = s.link_up = None
+        if not cfg.faults_on:
+            return
+        zero = torch.zeros(W, 1, dtype=torch.int64, device=dev)
+        s.status = torch.zeros(W, N, dtype=torch.bool, device=dev)
+        lows = torch.tensor([cfg.fault_rate[0], cfg.loss_prob[0], cfg.link_drop[0]])
+        s.rates = lows.to(torch.float32).view(3, 1, 1).expand(3, W, 1).contiguous().to(dev)
+        if cfg.breakdowns_on:
+            s.breakdowns = zero
+        if cfg.losses_on:
+            s.lost = torch.zeros(W, N, dtype=torch.bool, device=dev)
+            s.n_lost = zero
+        if cfg.link_drops_on:
+            s.link_up = ~torch.eye(N, dtype=torch.bool, device=dev).expand(W, N, N).contiguous()
 
     def _set_seed(self, seed: int | None) -> None:
         if seed is None:
@@ -312,10 +380,18 @@ class UAVExplorationEnv(EnvBase):
         return state
 
     def load_world_state(self, state: dict) -> None:
-        """Restore a :meth:`world_state`; a state of another shape is refused."""
+        """Restore a :meth:`world_state`; a state of another shape (or of other fault
+        processes) is refused."""
+        extra = [k for k in state if k in _State.__slots__ and getattr(self._s, k) is None]
+        if extra:
+            raise ValueError(f"world state has {extra}, which this env does not keep: it was "
+                             "saved by an env with other fault processes or features")
         for name in _State.__slots__:
             if name == "work" or getattr(self._s, name) is None:
                 continue
+            if name not in state:
+                raise ValueError(f"world state lacks {name!r}: it was saved by an env with "
+                                 "other fault processes (fault_rate, loss_prob, link_drop)")
             now, saved = getattr(self._s, name), state[name]
             if saved.shape != now.shape or saved.dtype != now.dtype:
                 raise ValueError(f"world state {name!r}: {tuple(saved.shape)} {saved.dtype} "
@@ -364,9 +440,10 @@ class UAVExplorationEnv(EnvBase):
         self._reset_worlds(mask, cell, energy)
         return self._pack(self._observe_state(), reward=None)
 
-    def _reset_worlds(self, mask, cell, energy) -> None:
+    def _reset_worlds(self, mask, cell, energy, draw_faults: bool = True) -> None:
         """Reset the worlds where ``mask`` ([W] bool, None = all) is True, from the given
-        ``cell`` / ``energy`` ([W, N]) where not None, sampled otherwise."""
+        ``cell`` / ``energy`` ([W, N]) where not None, sampled otherwise (then, with the fault
+        processes on, the ranged rates and the links; not with ``draw_faults=False``)."""
         cfg, W, N, C, dev = self.config, self._W, self._N, self._C, self.device
         if mask is None:
             sel = torch.arange(W, device=dev)
@@ -410,6 +487,57 @@ class UAVExplorationEnv(EnvBase):
         self._s.t = torch.where(m1, zero, self._s.t)
         self._s.terminated = self._s.terminated & ~m1
         self._s.truncated = self._s.truncated & ~m1
+        if self._s.status is not None:
+            self._reset_fault_state(sel, m1, energy, draw_faults)
+
+    def _reset_fault_state(self, sel, m1, energy, draw: bool) -> None:
+        """The fault state of the reset worlds ``sel`` (``[n]``; ``m1`` ``[W, 1]`` bool): status
+        ``energy > 0`` (``energy`` ``[n, N]``), nobody lost, counters 0; each ranged rate drawn
+        uniformly from its range (in the order fault_rate, loss_prob, link_drop), then the
+        links (``link_drop`` on). Nothing is drawn when ``draw`` is False."""
+        cfg, s, n = self.config, self._s, int(sel.numel())
+        s.status = s.status.index_copy(0, sel, energy > 0)
+        zero = torch.zeros((), dtype=torch.int64, device=self.device)
+        if s.breakdowns is not None:
+            s.breakdowns = torch.where(m1, zero, s.breakdowns)
+        if s.lost is not None:
+            s.lost = s.lost & ~m1
+            s.n_lost = torch.where(m1, zero, s.n_lost)
+        if not draw:
+            return
+        for k, (low, high) in enumerate((cfg.fault_rate, cfg.loss_prob, cfg.link_drop)):
+            if low < high:
+                u = torch.rand(n, 1, generator=self._gen, dtype=torch.float64)
+                rate = (low + (high - low) * u).to(torch.float32).to(self.device)
+                s.rates = s.rates.clone()  # emitted rates are never changed in place
+                s.rates[k].index_copy_(0, sel, rate)
+        if s.link_up is not None:
+            s.link_up = s.link_up.index_copy(0, sel, self._draw_links(s.rates[2].index_select(
+                0, sel)))
+
+    def _draw_links(self, drop: torch.Tensor) -> torch.Tensor:
+        """One link draw for ``drop.shape[0]`` worlds (``drop`` ``[n, 1]``: their ``link_drop``):
+        ``[n, N, N]`` bool, symmetric, diagonal False; the pair ``i < j`` (row-major order) is up
+        unless its uniform draw is below ``drop``."""
+        n, N, dev = drop.shape[0], self._N, self.device
+        u = torch.rand(n, self._n_pairs, generator=self._gen).to(dev)
+        up = torch.cat([u >= drop, torch.zeros(n, 1, dtype=torch.bool, device=dev)], 1)
+        full = torch.gather(up.view(torch.uint8), 1, self._pair_of.expand(n, N * N))
+        return full.view(torch.bool).view(n, N, N)
+
+    def _draw_faults(self) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+        """This step's breakdown and loss draws, ``[W*N]`` bool each (``None``: process off):
+        True where the UAV's uniform draw is below its world's ``fault_rate`` (resp.
+        ``loss_prob``). Breakdowns are drawn first."""
+        W, N, s = self._W, self._N, self._s
+        out = []
+        for k, on in ((0, self.config.breakdowns_on), (1, self.config.losses_on)):
+            if on:
+                u = torch.rand(W, N, generator=self._gen).to(self.device)
+                out.append((u < s.rates[k]).view(-1))
+            else:
+                out.append(None)
+        return out[0], out[1]
 
     # ------------------------------------------------------------------ step
     def _explore_index(self, cell: torch.Tensor) -> torch.Tensor:
@@ -460,21 +588,26 @@ class UAVExplorationEnv(EnvBase):
         """One step of every world, without TorchRL: ``action`` int64 ``[W*N]`` (or ``[W, N]``),
         already valid (0..4). Updates the state; returns a dict of flat tensors (``obs``
         ``[W*N, D]``, ``adj``, ``status``, ``energy``, ``position``, ``reward`` ``[W, N]``,
-        ``explored``, ``coverage``, ``repaired``, ``faults``, ``terminated``, ``truncated``).
+        ``explored``, ``coverage``, ``repaired``, ``faults``, ``terminated``, ``truncated``;
+        with the fault processes on, ``extra``: ``{(group, name): tensor}`` of their keys).
         """
         cfg = self.config
         W, N, C, K = self._W, self._N, self._C, self._K
         cell0 = self._s.cell.view(-1)
         e0 = self._s.energy.view(-1)
-        h0 = e0 > 0
+        tracked = self._s.status is not None  # a fault process is on: status is its own state
+        h0 = self._s.status.view(-1) if tracked else e0 > 0
         # 1. move (a faulty UAV hovers: action 4, never a hit)
         ca = torch.where(h0, action.view(-1), 4).add_(cell0, alpha=5)
         cell = self._next_cell.index_select(0, ca)
         hit = self._hit.index_select(0, ca)
         # 2. spend
         e1 = (e0 - h0 * cfg.energy_cost).clamp_min_(0) if cfg.energy_cost else e0
-        h1 = e1 > 0
+        h1 = h0 & (e1 > 0) if tracked else e1 > 0
         faulted = h0 & ~h1
+        # 2b. breakdowns and losses (fault processes on)
+        if tracked:
+            h1, faulted, fx = self._fault_events(h1, faulted)
         # 3. explore. On the work map (0 unexplored, 1 explored, -1 off the map): add 1 per
         # healthy explorer on each unexplored cell (-> its number of explorers), then write each
         # explorer's id (>= 2) there and read back the one that stuck: that entry counts the cell
@@ -501,17 +634,26 @@ class UAVExplorationEnv(EnvBase):
         # frontier features or with sense_radius 0)
         if self._tables.frontier:
             self._update_sat(idx, first)
-        # 4. rescue: rescuers are the UAVs healthy after spending (pair code bit RESCUER)
+        # 4. rescue: rescuers are the UAVs healthy after spending (pair code bit RESCUER); the
+        # links of this step's observation are drawn first (the rescue does not read them)
         bld = self._builder
+        lost = links = None
+        if tracked:
+            lost, links = fx.get("lost"), self._next_links()
         if cfg.rescue_energy > 0:
-            code = bld.pair_codes(cell, h1)
+            code = bld.pair_codes(cell, h1, lost, links)
             rescued = (code.view(W * N, N).amax(1) >= RESCUER) & ~h1
-            energy = torch.where(rescued, cfg.rescue_energy, e1)
+            if not tracked:
+                energy = torch.where(rescued, cfg.rescue_energy, e1)
+            else:  # a lost UAV is never rescued; a broken one keeps more energy than that
+                if self._s.lost is not None:
+                    rescued &= ~fx["lost"]
+                energy = torch.where(rescued, e1.clamp_min(cfg.rescue_energy), e1)
         else:
-            code = bld.pair_codes(cell, None)
+            code = bld.pair_codes(cell, None, lost, links)
             rescued = torch.zeros_like(h1)
             energy = e1
-        status = energy > 0
+        status = h1 | rescued if tracked else energy > 0
         # 5. reward
         glob = (coverage - C).to(torch.float32).mul_(1.0 / cfg.global_scale)  # [W, 1]
         reward = share.mul_(cfg.new_cell_reward).add_(hit, alpha=-cfg.barrier_penalty)
@@ -525,10 +667,48 @@ class UAVExplorationEnv(EnvBase):
         self._s.t = self._s.t + 1
         self._s.truncated = self._s.t >= cfg.max_steps
         self._s.terminated = coverage >= C
+        if tracked:
+            self._commit_faults(status, fx)
         # 7. observe
-        out = self._observe(cell, energy, status, bld.buckets(code, status))
+        out = self._observe(cell, energy, status, bld.buckets(code, status),
+                            fx if tracked else None)
         out["reward"] = reward
         return out
+
+    def _fault_events(self, h1: torch.Tensor, faulted: torch.Tensor):
+        """Step 4 with the fault processes on (flat ``[W*N]`` bool): ``h1`` healthy after the
+        energy step, ``faulted`` the battery faults. Each UAV in ``h1`` whose breakdown draw is
+        True breaks down; each fault event (either cause) whose loss draw is True is permanent.
+        Returns the new ``h1``, every fault event, and ``fx``: the draws, the events and
+        ``lost`` (``[W*N]``, including this step's), for :meth:`_commit_faults`."""
+        brk, loss = self._draw_faults()
+        fx = {"breakdown_draw": brk, "loss_draw": loss}
+        if brk is not None:
+            broke = h1 & brk
+            h1 = h1 & ~brk
+            faulted = faulted | broke
+            fx["broke"] = broke
+        if loss is not None:
+            fx["newly_lost"] = faulted & loss
+            fx["lost"] = self._s.lost.view(-1) | fx["newly_lost"]
+        return h1, faulted, fx
+
+    def _next_links(self) -> torch.Tensor | None:
+        """Step 9's link draw (``link_drop`` on; stored at once, ``None`` otherwise)."""
+        if self._s.link_up is None:
+            return None
+        self._s.link_up = self._draw_links(self._s.rates[2])
+        return self._s.link_up
+
+    def _commit_faults(self, status: torch.Tensor, fx: dict) -> None:
+        """Store the status, the lost flags and the counters."""
+        s, W, N = self._s, self._W, self._N
+        s.status = status.view(W, N)
+        if "broke" in fx:
+            s.breakdowns = s.breakdowns + fx["broke"].view(W, N).sum(1, keepdim=True)
+        if "lost" in fx:
+            s.lost = fx["lost"].view(W, N)
+            s.n_lost = s.n_lost + fx["newly_lost"].view(W, N).sum(1, keepdim=True)
 
     def _update_sat(self, idx: torch.Tensor, first: torch.Tensor) -> None:
         """Remove the newly explored cells (``first`` entries of ``idx``, ``[W, N*K]``) from the
@@ -555,16 +735,28 @@ class UAVExplorationEnv(EnvBase):
     def _observe_state(self) -> dict:
         cell = self._s.cell.view(-1)
         energy = self._s.energy.view(-1)
-        status = energy > 0
-        code = self._builder.pair_codes(cell, None)
-        return self._observe(cell, energy, status, self._builder.buckets(code, status))
+        tracked = self._s.status is not None
+        status = self._s.status.view(-1) if tracked else energy > 0
+        fx = None
+        if tracked:  # nothing is drawn at a reset but the links (in _reset_worlds)
+            none = torch.zeros_like(status)
+            fx = {"breakdown_draw": none, "loss_draw": none}
+            if self._s.lost is not None:
+                fx["lost"] = self._s.lost.view(-1)
+            code = self._builder.pair_codes(cell, None, fx.get("lost"), self._s.link_up)
+        else:
+            code = self._builder.pair_codes(cell, None)
+        return self._observe(cell, energy, status, self._builder.buckets(code, status), fx)
 
-    def _observe(self, cell, energy, status, bucket) -> dict:
+    def _observe(self, cell, energy, status, bucket, fx=None) -> dict:
         C = self._C
+        adj = bucket < self._tables.n_buckets  # lost UAVs' pairs are no neighbours already
+        if fx is not None and self._s.link_up is not None:
+            adj &= self._s.link_up.view(-1)  # a sensed neighbour is no link
         obs = self._builder.build(cell, energy, status, bucket, self._s.map, self._s.sat)
-        return {
+        out = {
             "obs": obs,
-            "adj": bucket < self._tables.n_buckets,
+            "adj": adj,
             "status": status,
             "energy": energy,
             "position": self._pos_tbl.index_select(0, cell),
@@ -576,6 +768,24 @@ class UAVExplorationEnv(EnvBase):
             "terminated": self._s.terminated,
             "truncated": self._s.truncated,
         }
+        if fx is not None:
+            out["extra"] = self._fault_keys(fx)
+        return out
+
+    def _fault_keys(self, fx: dict) -> dict:
+        """The emitted keys of the fault processes that are on: ``{(group, name): tensor}``,
+        group ``"agents"`` (flat ``[W*N]`` or ``[W, N, N]``) or ``None`` (root, ``[W, 1]``)."""
+        cfg, s = self.config, self._s
+        out = {}
+        if cfg.breakdowns_on:
+            out["agents", "breakdown_draw"] = fx["breakdown_draw"]
+            out[None, "breakdowns"], out[None, "fault_rate"] = s.breakdowns, s.rates[0]
+        if cfg.losses_on:
+            out["agents", "lost"], out["agents", "loss_draw"] = s.lost, fx["loss_draw"]
+            out[None, "lost"], out[None, "loss_prob"] = s.n_lost, s.rates[1]
+        if cfg.link_drops_on:
+            out["agents", "link_up"], out[None, "link_drop"] = s.link_up, s.rates[2]
+        return out
 
     # ------------------------------------------------------------------ output
     def _pack(self, out: dict, reward) -> TensorDictBase:
@@ -589,6 +799,11 @@ class UAVExplorationEnv(EnvBase):
         }
         if reward is not None:
             agents["reward"] = reward.view(*B, N, 1)
+        extra = out.get("extra", {})
+        for (group, name), value in extra.items():
+            if group is not None:
+                agents[name] = value.view(*B, N, *value.shape[2:]) if value.dim() == 3 else \
+                    value.view(*B, N)
         term, trunc = out["terminated"], out["truncated"]
         root = {
             "agents": TensorDict._new_unsafe(agents, batch_size=self._agent_batch,
@@ -601,6 +816,9 @@ class UAVExplorationEnv(EnvBase):
             "repaired": out["repaired"].view(*B, 1),
             "faults": out["faults"].view(*B, 1),
         }
+        for (group, name), value in extra.items():
+            if group is None:
+                root[name] = value.view(*B, 1)
         return TensorDict._new_unsafe(root, batch_size=self.batch_size, device=self.device)
 
     # ------------------------------------------------------------------ rendering
@@ -618,10 +836,16 @@ class UAVExplorationEnv(EnvBase):
         d = pos.unsqueeze(0) - pos.unsqueeze(1)
         adj = ((d * d).sum(-1) <= self.config.comm_d2) & ~torch.eye(self._N, dtype=torch.bool,
                                                                      device=self.device)
+        s = self._s
+        if s.link_up is not None:
+            adj &= s.link_up[world]
+        if s.lost is not None:
+            adj &= ~(s.lost[world].unsqueeze(0) | s.lost[world].unsqueeze(1))
         return render_frame(
             explored=self.explored[world].cpu().numpy(),
             positions=pos.cpu().numpy(),
             energy=self._s.energy[world].cpu().numpy(),
+            status=None if s.status is None else s.status[world].cpu().numpy(),
             adjacency=adj.cpu().numpy(),
             energy_scale=self.config.energy_norm,
             step=int(self._s.t[world, 0]),

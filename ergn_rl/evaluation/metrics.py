@@ -24,6 +24,9 @@ class EvalResult:
     | episode_return  | [E]             | mean per-UAV return until the episode ended       |
     | full_step       | [E]             | first step with every cell explored (-1: never)   |
     | healthy_curve   | [E, T + 1]      | healthy UAVs after each step (column 0: reset)    |
+    | breakdowns      | [E] or None     | breakdown events (``env.fault_rate`` on; they are |
+    |                 |                 | in ``faults`` too: battery faults = the rest)     |
+    | lost            | [E] or None     | UAVs lost in the episode (``env.loss_prob`` on)   |
     """
 
     coverage_curve: torch.Tensor
@@ -34,20 +37,35 @@ class EvalResult:
     healthy_curve: torch.Tensor
     cells: int
     frames: list = field(default_factory=list)
+    breakdowns: torch.Tensor | None = None
+    lost: torch.Tensor | None = None
 
     @classmethod
     def from_trajectory(cls, traj: TensorDict, cells: int, frames: list = ()) -> EvalResult:
         coverage = traj.get("coverage")
         full = coverage >= cells
         never = torch.full_like(full[:, 0], -1, dtype=torch.long)
+        optional = {k: traj.get(k)[:, -1] for k in ("breakdowns", "lost") if k in traj.keys()}
         return cls(coverage_curve=coverage, repaired=traj.get("repaired")[:, -1],
                    faults=traj.get("faults")[:, -1],
                    episode_return=traj.get("episode_return")[:, -1],
                    full_step=torch.where(full.any(1), full.long().argmax(1), never),
-                   healthy_curve=traj.get("status").sum(-1), cells=cells, frames=list(frames))
+                   healthy_curve=traj.get("status").sum(-1), cells=cells, frames=list(frames),
+                   **optional)
 
     def coverage_at(self, step: int) -> torch.Tensor:
         return self.coverage_curve[:, min(step, self.coverage_curve.shape[1] - 1)].float()
+
+    def fault_metrics(self) -> dict:
+        """Per-episode counts of the env's fault processes, when they were on:
+        ``breakdowns``, ``battery_faults`` (``faults - breakdowns``) and ``lost``."""
+        out = {}
+        if self.breakdowns is not None:
+            out["breakdowns"] = self.breakdowns.float()
+            out["battery_faults"] = (self.faults - self.breakdowns).float()
+        if self.lost is not None:
+            out["lost"] = self.lost.float()
+        return out
 
     def summary(self) -> dict:
         """Flat dict of mean / std / ci95 for each metric (JSON-friendly)."""
@@ -59,6 +77,7 @@ class EvalResult:
                    "repaired": self.repaired.float(), "faults": self.faults.float(),
                    "episode_return": self.episode_return.float(), "full_step": reached,
                    "healthy_final": h[:, last], "healthy_100": h[:, min(100, last)]}
+        metrics.update(self.fault_metrics())
         for name, values in metrics.items():
             for stat, v in mean_ci(values.tolist()).items():
                 if stat != "n":

@@ -1,5 +1,6 @@
 """Files an evaluation leaves behind: a summary, per-episode rows, the coverage-per-step curve
-(paper Figure 10) as CSV and PNG, and optionally one episode as a GIF (Figures 13-14)."""
+(paper Figure 10) as CSV and PNG, and optionally one episode as a GIF (Figures 13-14); and
+:func:`inject`, which writes a generated table between the markers of a docs page."""
 
 from __future__ import annotations
 
@@ -27,13 +28,17 @@ TABLE_ROWS = (("coverage_final", "explored cells at the last step"),
               ("healthy_100", "healthy UAVs at step 100"),
               ("healthy_final", "healthy UAVs at the last step"),
               ("episode_return", "return per UAV"))
+#: rows of the fault processes, printed where the evaluation had them on (docs/environment.md)
+FAULT_ROWS = (("breakdowns", "random breakdowns per episode"),
+              ("battery_faults", "battery faults per episode"),
+              ("lost", "lost UAVs per episode"))
 
 
 def format_table(summary: dict, title: str = "") -> str:
     """A plain-text table: metric, mean, std, 95% CI."""
     lines = [title] if title else []
     lines.append(f"{'metric':<48} {'mean':>9} {'std':>9} {'95% CI':>9}")
-    for key, label in TABLE_ROWS:
+    for key, label in TABLE_ROWS + tuple(r for r in FAULT_ROWS if f"{r[0]}_mean" in summary):
         m, s, c = (summary.get(f"{key}_{x}") for x in ("mean", "std", "ci95"))
         lines.append(f"{label:<48} {m:>9.2f} {s:>9.2f} {c:>9.2f}")
     lines.append(f"{'episodes with the whole map explored':<48} "
@@ -86,3 +91,18 @@ def save_eval_outputs(result: EvalResult, out_dir: str | Path, label: str = "pol
         save_gif(result.frames, out / "episode.gif")
         imageio.imwrite(out / "final_frame.png", result.frames[-1])
     return summary
+
+
+def inject(table: str, target: Path, name: str = "results", required: bool = True) -> bool:
+    """Replace the text between the ``<!-- NAME:start -->`` / ``<!-- NAME:end -->`` markers of
+    ``target`` with ``table``; without the markers, raise (``required``) or return False."""
+    start, end = f"<!-- {name}:start -->", f"<!-- {name}:end -->"
+    text = target.read_text()
+    if start not in text or end not in text:
+        if required:
+            raise ValueError(f"{target} has no {start} ... {end} markers")
+        return False
+    head, rest = text.split(start, 1)
+    _, tail = rest.split(end, 1)
+    target.write_text(f"{head}{start}\n{table}\n{end}{tail}")
+    return True

@@ -159,3 +159,65 @@ def plot_ranking(rows: list[dict], pairs: list[dict], out: str | Path,
                           bbox_inches="tight", dpi=110)
         plt.close(ax.figure)
     return Path(out)
+
+
+def plot_heatmaps(rows: list[dict], out: str | Path, key: str = "coverage_final",
+                  title: str = "Explored cells at step 200 under faults") -> Path:
+    """The robustness heatmaps (:func:`ergn_rl.evaluation.robustness.aggregate` rows): one
+    panel per ``loss_prob``, a row per method, a column per ``(link_drop, fault_rate)``, the
+    colour and the number the mean of ``key``."""
+    import numpy as np
+
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    losses = sorted({r["loss_prob"] for r in rows})
+    cols = sorted({(r["link_drop"], r["fault_rate"]) for r in rows})
+    by = {(r["method"], r["loss_prob"], r["link_drop"], r["fault_rate"]): r[f"{key}_mean"]
+          for r in rows}
+    grids = [np.array([[by.get((m, q, link, f), np.nan) for link, f in cols] for m in methods])
+             for q in losses]
+    finite = np.concatenate([g[np.isfinite(g)] for g in grids]) if grids else np.array([])
+    lo, hi = (finite.min(), finite.max()) if finite.size else (0.0, 1.0)
+    fig, axes = plt.subplots(1, len(losses), figsize=(0.55 * len(cols) * len(losses) + 3.0,
+                                                      0.42 * len(methods) + 2.2),
+                             dpi=110, squeeze=False, sharey=True)
+    for ax, q, g in zip(axes[0], losses, grids):
+        image = ax.imshow(g, vmin=lo, vmax=hi, cmap="viridis", aspect="auto")
+        for (i, j), v in np.ndenumerate(g):
+            if v == v:
+                ax.text(j, i, f"{v:.0f}", ha="center", va="center", fontsize=6,
+                        color="white" if v < (lo + hi) / 2 else "black")
+        ax.set_xticks(range(len(cols)), [f"l{link:g}\nf{f:g}" for link, f in cols], fontsize=6)
+        ax.set_yticks(range(len(methods)), methods, fontsize=7)
+        ax.set_title(f"loss_prob {q:g}", fontsize=9)
+        ax.set_xlabel("link_drop (l), fault_rate (f)", fontsize=7)
+    fig.colorbar(image, ax=axes[0].tolist(), shrink=0.8, label=title.split(" under")[0])
+    fig.suptitle(title, y=1.04)
+    fig.savefig(out, bbox_inches="tight")
+    plt.close(fig)
+    return Path(out)
+
+
+def plot_fault_lines(rows: list[dict], out: str | Path, key: str = "coverage_final",
+                     params: tuple[str, ...] = ("fault_rate", "link_drop", "loss_prob"),
+                     ylabel: str = "explored cells at step 200") -> Path:
+    """One panel per fault parameter: ``key`` (mean, 95 % CI as error bars) against its value,
+    the other parameters at 0, one line per method."""
+    fig, axes = plt.subplots(1, len(params), figsize=(4.2 * len(params), 3.8), dpi=110,
+                             sharey=True, squeeze=False)
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    for ax, param in zip(axes[0], params):
+        for m in methods:
+            line = sorted((r[param], r[f"{key}_mean"], r[f"{key}_ci95"]) for r in rows
+                          if r["method"] == m and all(r[p] == 0 for p in params if p != param))
+            if line:
+                ax.errorbar([x for x, _, _ in line], [y for _, y, _ in line],
+                            yerr=[0 if c != c else c for _, _, c in line], marker="o",
+                            capsize=3, label=m)
+        ax.set_xlabel(f"{param} (the others 0)")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel(ylabel)
+    axes[0][-1].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+    return Path(out)

@@ -1,6 +1,7 @@
-"""Policies: the four learned variants (``dqn``, ``dgn``, ``ergn``, ``ergn_lstm``), the scripted
-baselines (``random``, the decentralised ``local_frontier``, the centralised ``frontier``), and
-checkpoints (save, load, upgrade) with the one policy loader.
+"""Policies: the four learned variants (``dqn``, ``dgn``, ``ergn``, ``ergn_lstm``; also the
+bodies of the other training algorithms, ``algo.body``), the scripted baselines (``random``, the
+decentralised ``local_frontier``, the centralised ``frontier``), and checkpoints (save, load,
+upgrade) with the one policy loader.
 
 This package imports neither ``ergn_rl.training`` nor ``ergn_rl.evaluation``.
 """
@@ -12,7 +13,9 @@ from ergn_rl.policies.checkpoint import (
     upgrade,
 )
 from ergn_rl.policies.factory import (
+    BODIES,
     DQN_LOSS_KEYS,
+    LOGITS,
     NUM_ACTIONS,
     VARIANTS,
     make_qvalue_actor,
@@ -20,7 +23,12 @@ from ergn_rl.policies.factory import (
     value_net_primers,
 )
 from ergn_rl.policies.grid import GUIDE_MASK
-from ergn_rl.policies.loader import load_policy, make_value_net_from_cfg, policy_from_checkpoint
+from ergn_rl.policies.loader import (
+    load_policy,
+    make_greedy_actor,
+    make_value_net_from_cfg,
+    policy_from_checkpoint,
+)
 from ergn_rl.policies.scripted import (
     SCRIPTED,
     FrontierExplorer,
@@ -31,8 +39,10 @@ from ergn_rl.policies.scripted import (
 )
 
 __all__ = [
+    "BODIES",
     "CheckpointError",
     "DQN_LOSS_KEYS",
+    "LOGITS",
     "NUM_ACTIONS",
     "VARIANTS",
     "FrontierExplorer",
@@ -43,6 +53,7 @@ __all__ = [
     "SCRIPTED",
     "load_checkpoint",
     "load_policy",
+    "make_greedy_actor",
     "make_qvalue_actor",
     "make_scripted_policy",
     "make_value_net_from_cfg",

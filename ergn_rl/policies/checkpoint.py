@@ -9,11 +9,12 @@ one. A *slim* checkpoint (``policy.pt`` in ``docs/results/``) keeps only the fir
 |------------------|-----------------------------------------------------------------|
 | ``format_version`` | :data:`FORMAT_VERSION`                                          |
 | ``config``         | the resolved training config as YAML text                       |
-| ``value_net``      | online network ``state_dict``                                   |
+| ``value_net``      | the greedy policy's network ``state_dict`` (Q net, or PPO actor) |
 | ``counters``       | frames, updates, iteration, episodes                            |
-| ``loss``           | ``DQNLoss.state_dict()`` (online and target parameters)         |
+| ``loss``           | the loss's ``state_dict()`` (online and target networks; QMIX's  |
+|                  | mixer; PPO's critic and value normaliser)                       |
 | ``optimizer``      | Adam ``state_dict``                                             |
-| ``epsilon``        | exploration epsilon when saved                                  |
+| ``epsilon``        | exploration epsilon when saved (NaN for PPO)                    |
 | ``rng``            | torch CPU (and CUDA) RNG states, Python's and NumPy's           |
 | ``loop_state``     | exact resume only: worlds, collector carrier, target updater   |
 | ``replay``         | exact resume only: the replay dump's folder in ``checkpoints/`` |

@@ -19,6 +19,10 @@ encoder embedding, each attention / MLP layer, the LSTM memory), as DGN does wit
 keeps it as is).
 
 Every weight is shared by the UAVs, so a network built for one N runs with any other N.
+
+The same chains are the *bodies* of the other training algorithms (``algo.body``, see
+:data:`BODIES`): the per-UAV Q networks of ``qmix`` / ``vdn``, and the actor of ``mappo`` /
+``ippo``, whose head writes the logits of a categorical policy (``out_key=LOGITS``).
 """
 
 from __future__ import annotations
@@ -54,7 +58,13 @@ from ergn_rl.modules import (
 )
 
 __all__ = [
+    "BODIES",
     "DQN_LOSS_KEYS",
+    "LOGITS",
+    "POLICY_GRADIENT",
+    "VALUE_DECOMPOSITION",
+    "body_variant",
+    "policy_label",
     "NUM_ACTIONS",
     "VARIANTS",
     "make_qvalue_actor",
@@ -63,11 +73,18 @@ __all__ = [
 ]
 
 VARIANTS = ("dqn", "dgn", "ergn", "ergn_lstm")
+#: ``algo.body`` of the algorithms that take one: ``mlp`` is the ``dqn`` variant's chain
+BODIES = ("mlp", "dgn", "ergn", "ergn_lstm")
+#: algorithms over a body: value decomposition (a mixer over per-UAV Q networks) ...
+VALUE_DECOMPOSITION = ("qmix", "vdn")
+#: ... and policy gradient (a categorical actor whose head writes logits)
+POLICY_GRADIENT = ("mappo", "ippo")
 LSTM_POSITIONS = ("after_gat", "before_gat")
 LSTM_CELLS = ("tanh", "raw")
 GROUP = keys.GROUP
 MASK = (GROUP, "mask")
 EMBEDDING = (GROUP, "embedding")
+LOGITS = (GROUP, "logits")
 MEMORY = (GROUP, "memory")
 
 #: ``DQNLoss(actor, action_space="categorical").set_keys(**DQN_LOSS_KEYS)``: the loss reads the
@@ -103,6 +120,7 @@ def make_value_network(
     skip: bool = True,
     dueling: bool = False,
     n_agents: int | None = None,
+    out_key: tuple[str, str] = ACTION_VALUE,
     device: torch.device | str | None = None,
 ) -> TensorDictSequential:
     """Build the value network of one variant.
@@ -122,6 +140,8 @@ def make_value_network(
         dueling: dueling Q head (state value plus mean-free advantages).
         n_agents: optional; only stored on the LSTM so that TorchRL's ``get_primers_from_module``
             (and the collector's primer check) can build the primer without being told N.
+        out_key: where the head writes its 5 outputs (``ACTION_VALUE``; a PPO actor's
+            ``LOGITS``).
         device: parameter device (``None``: torch's default).
 
     Returns:
@@ -219,17 +239,32 @@ def make_value_network(
             NUM_ACTIONS,
             tuple(q_hidden),
             in_keys=[key for key, _ in head_inputs],
-            out_key=ACTION_VALUE,
+            out_key=out_key,
             device=device,
             dueling=dueling,
         )
     )
-    selected = [ACTION_VALUE]
+    selected = [out_key]
     if variant == "ergn_lstm":
         selected += [("next", *RECURRENT_STATE_H), ("next", *RECURRENT_STATE_C)]
     net = TensorDictSequential(*modules, selected_out_keys=selected)
     net.variant = variant
     return net
+
+
+def body_variant(algo) -> str:
+    """The chain of :func:`make_value_network` an ``algo`` config node builds: a value-based
+    variant's own name, else its ``algo.body`` (``mlp`` is the ``dqn`` chain)."""
+    if algo["name"] in VARIANTS:
+        return algo["name"]
+    body = algo["body"]
+    return "dqn" if body == "mlp" else body
+
+
+def policy_label(algo) -> str:
+    """A run's label: ``ergn_lstm``, ``qmix``, ``mappo``, or ``mappo_ergn`` for a non-MLP body."""
+    name, body = algo["name"], algo.get("body", "mlp")
+    return name if name in VARIANTS or body == "mlp" else f"{name}_{body}"
 
 
 def _action_spec(action_spec: TensorSpec, action_key) -> Composite:

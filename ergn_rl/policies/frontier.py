@@ -6,13 +6,15 @@
 | ``("agents", "status")`` bool [*B, N]        |                                  |
 | ``"explored"`` bool [*B, L, L]               |                                  |
 | ``("agents", "guide_mask")`` bool [*B, N]    | (optional: UAVs to decide for)   |
+| ``("agents", "lost")`` bool [*B, N]          | (optional: ``loss_prob`` on)     |
 
 The decision rule (same as :class:`ReferenceFrontierExplorer`, decision for decision): each
 healthy UAV heads for the unexplored cell of least cost ``d + 4L * (d > d_min)``, where ``d`` is
 its Manhattan distance to the cell and ``d_min`` the nearest healthy UAV's (a Voronoi split: the
 cells it is a closest UAV of come first), ties to the lowest flat index ``x * L + y``. Each faulty
 UAV is claimed by its nearest healthy UAV (lowest index on ties), which flies to the closest one
-it claimed instead. Faulty UAVs hover.
+it claimed instead. Faulty UAVs hover. A lost UAV (``("agents", "lost")``, with the env's
+``loss_prob`` on: this explorer sees the whole state) is never claimed.
 """
 
 from __future__ import annotations
@@ -25,27 +27,31 @@ from ergn_rl.policies.grid import (
     ACTION,
     GUIDE_MASK,
     HOVER,
+    LOST,
     POSITION,
     STATUS,
     claim,
     flat_entries,
+    flat_optional,
     frontier_cells,
     move_towards,
 )
 
 
-def rescue_targets(pos: torch.Tensor, healthy: torch.Tensor):
-    """Every faulty UAV is claimed by its nearest healthy one (Manhattan, lowest index on ties);
-    a claimer targets the closest faulty UAV it claimed (lowest index on ties). O(W N F), F the
-    most faulty UAVs in a world.
+def rescue_targets(pos: torch.Tensor, healthy: torch.Tensor, lost: torch.Tensor | None = None):
+    """Every faulty UAV (lost ones excepted) is claimed by its nearest healthy one (Manhattan,
+    lowest index on ties); a claimer targets the closest faulty UAV it claimed (lowest index on
+    ties). O(W N F), F the most faulty UAVs in a world.
 
-    ``pos`` int [W, N, 2], ``healthy`` bool [W, N] -> ``(target [W, N, 2], has_claim [W, N])``.
+    ``pos`` int [W, N, 2], ``healthy`` bool [W, N], ``lost`` bool [W, N] or None
+    -> ``(target [W, N, 2], has_claim [W, N])``.
     """
-    faulty_count = (~healthy).sum(1)
+    rescuable = ~healthy if lost is None else ~healthy & ~lost
+    faulty_count = rescuable.sum(1)
     most = int(faulty_count.max()) if healthy.numel() else 0
     if most == 0 or not bool(healthy.any()):
         return pos, torch.zeros_like(healthy)
-    faulty = torch.argsort(healthy.to(torch.int8), dim=1, stable=True)[:, :most]  # [W, F]
+    faulty = torch.argsort((~rescuable).to(torch.int8), dim=1, stable=True)[:, :most]  # [W, F]
     valid = torch.arange(most, device=pos.device) < faulty_count[:, None]
     spot = torch.gather(pos, 1, faulty[..., None].expand(-1, -1, 2))  # ascending UAV order
     gap = (pos[:, :, None, :] - spot[:, None, :, :]).abs().sum(-1)  # [W, N, F]
@@ -53,10 +59,11 @@ def rescue_targets(pos: torch.Tensor, healthy: torch.Tensor):
     return torch.gather(spot, 1, victim[..., None].expand(-1, -1, 2)), has_claim
 
 
-def frontier_actions(pos, healthy, explored, need=None) -> torch.Tensor:
+def frontier_actions(pos, healthy, explored, need=None, lost=None) -> torch.Tensor:
     """Actions long ``[W, N]`` of the frontier rule (module docstring); only the UAVs in
-    ``need`` (bool ``[W, N]``, ``None``: all) are decided, the others get HOVER."""
-    rescue, has_claim = rescue_targets(pos, healthy)
+    ``need`` (bool ``[W, N]``, ``None``: all) are decided, the others get HOVER; ``lost``
+    (bool ``[W, N]`` or None) are never claimed."""
+    rescue, has_claim = rescue_targets(pos, healthy, lost)
     active = healthy if need is None else healthy & need
     target = torch.where(has_claim[..., None], rescue, pos)
     rows = (active & ~has_claim).nonzero()
@@ -88,7 +95,7 @@ class FrontierExplorer(TensorDictModuleBase):
         batch, (pos, healthy, explored) = flat_entries(td, POSITION, STATUS, "explored")
         need = td.get(self.mask_key, None)
         need = None if need is None else need.reshape(healthy.shape)
-        action = frontier_actions(pos, healthy, explored, need)
+        action = frontier_actions(pos, healthy, explored, need, flat_optional(td, LOST, batch))
         td.set(ACTION, action.reshape(*batch, healthy.shape[-1]))
         return td
 
@@ -122,9 +129,12 @@ class ReferenceFrontierExplorer(TensorDictModuleBase):
         target = cells[cost.argmin(-1)]  # [W, N, 2]
         target = torch.where(unexplored.any(-1, keepdim=True), target, pos)
 
-        # rescue target: every faulty UAV is claimed by its nearest healthy UAV
+        # rescue target: every faulty UAV (not lost) is claimed by its nearest healthy UAV
         gap = (pos[:, :, None, :] - pos[:, None, :, :]).abs().sum(-1)  # [W, N(h), N(f)]
         pair = healthy[:, :, None] & ~healthy[:, None, :]
+        lost = td.get(LOST, None)
+        if lost is not None:
+            pair = pair & ~lost.reshape(worlds, 1, n)
         gap = torch.where(pair, gap, big)
         claimer = gap.argmin(1)  # [W, N(f)]: nearest healthy UAV of each faulty one
         claims = pair & (claimer[:, None, :] == torch.arange(n, device=pos.device)[None, :, None])

@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import torch
 
-from ergn_rl.envs.keys import ACTION, ADJACENCY, GROUP, POSITION, STATUS, Action
+from ergn_rl.envs.keys import ACTION, ADJACENCY, GROUP, LINK_UP, LOST, POSITION, STATUS, Action
 
 #: optional bool ``[*B, N]``: the UAVs whose guided action is needed (the others get HOVER)
 GUIDE_MASK = (GROUP, "guide_mask")
 FORWARD, BACKWARD, LEFT, RIGHT, HOVER = (int(a) for a in Action)  # the environment's order
-__all__ = ["ACTION", "ADJACENCY", "GUIDE_MASK", "POSITION", "STATUS", "move_towards"]
+__all__ = ["ACTION", "ADJACENCY", "GUIDE_MASK", "LINK_UP", "LOST", "POSITION", "STATUS",
+           "move_towards"]
 
 
 def move_towards(position: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -27,6 +28,13 @@ def move_towards(position: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     action = torch.full_like(dx, HOVER)
     action = torch.where(dy > 0, FORWARD, torch.where(dy < 0, BACKWARD, action))
     return torch.where(along_x, torch.where(dx > 0, RIGHT, LEFT), action).long()
+
+
+def flat_optional(td, key, batch):
+    """``td``'s entry ``key`` with ``*B`` flattened (as :func:`flat_entries`), or ``None`` when
+    absent (the fault processes' keys: only there when the process is on)."""
+    value = td.get(key, None)
+    return None if value is None else value.reshape(-1, *value.shape[len(batch):])
 
 
 def flat_entries(td, *keys):

@@ -141,10 +141,12 @@ def record(clock: torch.Tensor, cell: torch.Tensor, healthy: torch.Tensor, cells
     return (clock * cells + cell) * 2 + healthy.long()
 
 
-def observe(seen, labels, clock, pos, healthy, comm_d2: int, size: int):
+def observe(seen, labels, clock, pos, healthy, comm_d2: int, size: int, link_up=None):
     """This step's records: exact ones for the members of each UAV's component; and a faulty
-    UAV recorded at a cell within comm range of ``i`` that ``i`` does not hear must have been
-    rescued (faulty UAVs do not move), so ``i`` records it healthy there. Then merge."""
+    UAV recorded at a cell within comm range of ``i`` that ``i`` does not hear although their
+    link is up (``link_up`` bool ``[W, N, N]``, None: every link up) must have been rescued
+    (faulty UAVs do not move) or be lost, so ``i`` records it healthy there (nobody to rescue).
+    Over a link that is down ``i`` learns nothing. Then merge."""
     cells = size * size
     cell = pos[..., 0] * size + pos[..., 1]  # [W, N]
     same = labels[:, :, None] == labels[:, None, :]
@@ -153,6 +155,8 @@ def observe(seen, labels, clock, pos, healthy, comm_d2: int, size: int):
     at = (seen[w, i, j] >> 1) % cells
     gap = torch.stack([at // size, at % size], -1) - pos[w, i]
     gone = (gap * gap).sum(-1) <= comm_d2
+    if link_up is not None:
+        gone &= link_up[w, i, j]
     w, i, j, at = w[gone], i[gone], j[gone], at[gone]
     seen[w, i, j] = record(clock[w], at, torch.ones_like(at, dtype=torch.bool), cells)
     return component_max(seen, labels)

@@ -19,22 +19,48 @@ from omegaconf import DictConfig
 from ergn_rl.envs import UAVExplorationEnv, make_env, observation_dim, scenario_fields
 from ergn_rl.envs import validate_config as validate_scenario
 from ergn_rl.envs.config import BUCKETS_DIRECTION, BUCKETS_NEAR_FAR, position_bits
+from ergn_rl.envs.keys import ACTION_VALUE
 from ergn_rl.policies.checkpoint import config_of, load_checkpoint
-from ergn_rl.policies.factory import make_qvalue_actor, make_value_network, value_net_primers
+from ergn_rl.policies.factory import (
+    LOGITS,
+    POLICY_GRADIENT,
+    body_variant,
+    make_qvalue_actor,
+    make_value_network,
+    policy_label,
+    value_net_primers,
+)
 
 #: the ``algo`` fields that shape the network: a resumed run must keep them
-MODEL_FIELDS = ("name", "hidden", "gat_layers", "heads", "q_hidden", "lstm_hidden",
-                "lstm_layers", "lstm_position", "lstm_cell", "dueling")
+MODEL_FIELDS = ("name", "body", "hidden", "gat_layers", "heads", "q_hidden", "skip",
+                "lstm_hidden", "lstm_layers", "lstm_position", "lstm_cell", "dueling")
+
+
+def output_key(algo: DictConfig | Mapping) -> tuple[str, str]:
+    """Where the policy network writes its 5 outputs: Q-values, or a PPO actor's logits."""
+    return LOGITS if algo["name"] in POLICY_GRADIENT else ACTION_VALUE
 
 
 def make_value_net_from_cfg(algo: DictConfig | Mapping, obs_dim: int,
                             device=None) -> torch.nn.Module:
-    """:func:`~ergn_rl.policies.make_value_network` from an ``algo`` config node."""
-    return make_value_network(
-        algo["name"], obs_dim, hidden=algo["hidden"], gat_layers=algo["gat_layers"],
+    """:func:`~ergn_rl.policies.make_value_network` from an ``algo`` config node: a variant's
+    Q network, the per-UAV Q network of ``qmix`` / ``vdn`` or the actor of ``mappo`` / ``ippo``
+    (its body is ``algo.body``); ``.variant`` is the run's label (``mappo_ergn``)."""
+    net = make_value_network(
+        body_variant(algo), obs_dim, hidden=algo["hidden"], gat_layers=algo["gat_layers"],
         heads=algo["heads"], q_hidden=tuple(algo["q_hidden"]), lstm_hidden=algo["lstm_hidden"],
         lstm_layers=algo["lstm_layers"], lstm_position=algo["lstm_position"],
-        lstm_cell=algo["lstm_cell"], dueling=bool(algo["dueling"]), device=device)
+        lstm_cell=algo["lstm_cell"], skip=bool(algo.get("skip", True)),
+        dueling=bool(algo["dueling"]), out_key=output_key(algo), device=device)
+    net.variant = policy_label(algo)
+    return net
+
+
+def make_greedy_actor(net: torch.nn.Module, algo: DictConfig | Mapping, action_spec):
+    """The greedy policy over a :func:`make_value_net_from_cfg` network: TorchRL's
+    ``QValueActor``, the argmax of the Q-values or of the actor's logits (a categorical
+    policy's mode, as ``ProbabilisticActor`` in deterministic mode picks it)."""
+    return make_qvalue_actor(net, action_spec, action_value_key=output_key(algo))
 
 
 #: the observation switches besides the position code: what the network reads of each
@@ -119,15 +145,15 @@ def check_observation_fits(trained: dict, scenario: dict) -> int:
 
 
 def policy_from_checkpoint(ckpt: dict, scenario: dict, device="cpu") -> tuple:
-    """``(greedy QValueActor in eval mode, primers)`` from a loaded checkpoint, for the
-    scenario fields it will run on."""
+    """``(greedy QValueActor in eval mode, primers)`` from a loaded checkpoint (any training
+    algorithm: its ``value_net`` is the policy's network), for the scenario it will run on."""
     trained = config_of(ckpt)
     obs_dim = check_observation_fits(scenario_fields(trained.env), scenario)
     value_net = make_value_net_from_cfg(trained.algo, obs_dim, device)
     value_net.load_state_dict(ckpt["value_net"])
     n_agents = int(scenario.get("uavs", trained.env.uavs))
     spec = UAVExplorationEnv(**scenario, batch_size=[1]).full_action_spec_unbatched.to(device)
-    policy = make_qvalue_actor(value_net, spec)
+    policy = make_greedy_actor(value_net, trained.algo, spec)
     return policy.eval(), tuple(value_net_primers(value_net, n_agents))
 
 

@@ -6,6 +6,7 @@
 | ``("agents", "status")`` bool [*B, N]        | ``("agents", "lf_map")`` int64 [*B, N, L, M]  |
 | ``("agents", "adjacency")`` bool [*B, N, N]  | ``("agents", "lf_seen")`` int64 [*B, N, N]    |
 | ``"is_init"`` bool [*B, 1] (optional)        | ``"lf_clock"`` int64 [*B, 1]                  |
+| ``("agents", "link_up")`` [*B, N, N] (opt.)  |                                             |
 | the three state keys (from the last step)  |                                             |
 
 Knowledge (:mod:`ergn_rl.policies.knowledge`): the cells a UAV explored itself plus the maps of
@@ -32,6 +33,12 @@ members know the same, so they agree). For each healthy UAV ``i`` (faulty UAVs h
 
 With every UAV in one component (a comm range spanning the map) the maps and records are exact
 and the decisions are the ``frontier`` baseline's, decision for decision (tested).
+
+Under the env's fault processes: knowledge is merged over the adjacency, which holds only the
+links that are up and no lost UAV; a lost UAV is never heard again, so its record is never a
+fault to rescue (a UAV lost at its fault event is out of the graph from that step on), and a
+faulty record within comm range that is not heard counts as gone only over a link that is up
+(``("agents", "link_up")``: a UAV knows which of its links work), not over a broken one.
 """
 
 from __future__ import annotations
@@ -44,11 +51,13 @@ from ergn_rl.policies.grid import (
     ACTION,
     ADJACENCY,
     HOVER,
+    LINK_UP,
     POSITION,
     STATUS,
     cell_xy,
     claim,
     flat_entries,
+    flat_optional,
     frontier_cells,
     move_towards,
 )
@@ -221,7 +230,8 @@ class LocalFrontierExplorer(TensorDictModuleBase):
         maps = mark_own(maps, pos, self.explore_radius, self.masks.to(pos.device))
         neighbour = neighbours(adjacency)
         labels = components(neighbour[0])
-        seen = observe(seen, labels, clock, pos, healthy, self.comm_d2, self.size)
+        seen = observe(seen, labels, clock, pos, healthy, self.comm_d2, self.size,
+                       flat_optional(td, LINK_UP, batch))
         maps = component_or(maps, labels)
         action = local_actions(maps, seen, pos, healthy, labels, neighbour, self.radius)
         td.set(ACTION, action.reshape(*batch, n))

@@ -11,7 +11,7 @@ name                dtype    shape                          meaning
 ``h``, ``c``        float32  ``[N, lstm_layers, H]``        ``ergn_lstm`` only: recurrent state
                                                             (zeros at the start of an episode)
 ``action``          int64    ``[N]``                        greedy action (argmax, first on ties)
-``action_value``    float32  ``[N, 5]``                     Q-values
+``action_value``    float32  ``[N, 5]``                     Q-values (a PPO actor's logits)
 ``h_next``,         float32  ``[N, lstm_layers, H]``        ``ergn_lstm`` only: the state to feed
 ``c_next``                                                  back at the next step
 ==================  =======  =============================  ======================================
@@ -348,11 +348,13 @@ def record_episode(policy, env, *, steps: int | None = None) -> dict:
 
     Returns numpy arrays ``observation`` ``[T, N, D]``, ``adjacency`` ``[T, N, N]``,
     ``status`` ``[T, N]``, ``action`` ``[T, N]`` and ``action_value`` ``[T, N, 5]``: the inputs
-    the policy acted on at each step and what it chose (``T``: ``steps`` or the episode).
+    the policy acted on at each step and what it chose (``T``: ``steps`` or the episode);
+    ``action_value`` is the head's output, Q-values or a PPO actor's logits.
     """
     steps = steps or env.base_env.config.max_steps
+    head = getattr(policy.module[-1], "action_value_key", ACTION_VALUE)  # QValueModule's
     keys = {"observation": OBSERVATION, "adjacency": ADJACENCY, "status": STATUS,
-            "action": ACTION, "action_value": ACTION_VALUE}
+            "action": ACTION, "action_value": head}
     rec = {name: [] for name in keys}
     td = env.reset()
     with set_exploration_type(ExplorationType.DETERMINISTIC):

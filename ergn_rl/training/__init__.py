@@ -1,9 +1,10 @@
-"""The DQN training pipeline, built from TorchRL parts.
+"""The training pipeline, built from TorchRL parts: one loop, an algorithm part per method.
 
 | file            | what it holds                                                           |
 |-----------------|-------------------------------------------------------------------------|
 | loop.py         | ``train()``: the loop, top to bottom, and the graceful stop             |
 | experiment.py   | the run's pieces and its named steps (build, collect, update, log, ...) |
+| algorithms/     | DQN, QMIX / VDN, MAPPO / IPPO: loss, data path, policy, update step     |
 | builders.py     | exploration, loss + target updater, postproc, collector from the config |
 | replay.py       | stored keys, buffer size (steps or GB), sequences and burn-in           |
 | reward.py       | the TD target's reward shaping (one table of terms)                     |

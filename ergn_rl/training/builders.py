@@ -6,6 +6,7 @@ so a worker process (``MultiSyncCollector``) or another project can rebuild the 
 | make_exploration   | ``explore``        | ``EGreedyModule`` or the guided one, after the actor  |
 | epsilon_at         | ``explore, loop``  | epsilon for a frame count                           |
 | make_loss          | ``td, speed``      | fused ``DQNLoss`` (+ margin) + target updater         |
+| make_target_updater | ``td``            | ``SoftUpdate`` (foreach) or ``HardUpdate`` of a loss  |
 | make_optimizer     | ``optim, speed``   | Adam (fused or not)                                   |
 | update_precision   | ``speed``          | the loss forward's autocast context                   |
 | make_postproc      | ``reward, env``    | per-agent done flags, then the shaped TD reward     |
@@ -86,11 +87,15 @@ def make_loss(actor, td: DictConfig, fast_kernels: bool = False
     loss.make_value_estimator(gamma=float(td.gamma))
     if int(td.n_step) > 1:  # the TD target discounts by gamma ** m per transition
         loss.value_estimator.set_keys(steps_to_next_obs=STEPS_KEY)
+    return loss, make_target_updater(loss, td)
+
+
+def make_target_updater(loss, td: DictConfig) -> ForeachSoftUpdate | HardUpdate:
+    """``td.target_update``: Polyak averaging (``td.tau``) or a hard copy every
+    ``td.hard_update_interval`` updates, of every target network of ``loss``."""
     if td.target_update == "soft":
-        updater = ForeachSoftUpdate(loss, tau=float(td.tau))
-    else:
-        updater = HardUpdate(loss, value_network_update_interval=int(td.hard_update_interval))
-    return loss, updater
+        return ForeachSoftUpdate(loss, tau=float(td.tau))
+    return HardUpdate(loss, value_network_update_interval=int(td.hard_update_interval))
 
 
 def make_optimizer(loss, optim: DictConfig, speed: DictConfig) -> torch.optim.Adam:
@@ -141,5 +146,6 @@ def make_collector(cfg: DictConfig, env, explore_policy, frames: int, primers: t
     return collector
 
 
-__all__ = ["make_exploration", "epsilon_at", "make_loss", "make_optimizer", "update_precision",
+__all__ = ["make_exploration", "epsilon_at", "make_loss", "make_target_updater",
+           "make_optimizer", "update_precision",
            "make_postproc", "make_collector"]

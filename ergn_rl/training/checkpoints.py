@@ -5,7 +5,8 @@ in :mod:`ergn_rl.policies.checkpoint`; this module decides what a *training* che
 and how a run continues from it:
 
 - :func:`resume_config`: the saved config with this command's explicit overrides on top
-  (``resume=RUN total_frames...``); the network's shape may not change.
+  (``resume=RUN total_frames...``); the network's shape may not change (nor, for a mixer or a
+  centralised critic, the map size and the swarm size their global state has).
 - :func:`training_payload` / :func:`restore`: the state saved and restored (weights, target,
   optimizer, counters, RNG, training time). With ``loop.exact_resume`` ``last.pt`` also holds
   the loop's state and names a replay dump (:mod:`ergn_rl.training.loop_state`); without it a
@@ -19,7 +20,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from ergn_rl.config import apply_cli_overrides
+from ergn_rl.config import ConfigError, apply_cli_overrides
 from ergn_rl.policies.checkpoint import (
     config_of,
     load_checkpoint,
@@ -27,7 +28,15 @@ from ergn_rl.policies.checkpoint import (
     rng_state,
     set_rng_state,
 )
+from ergn_rl.policies.factory import POLICY_GRADIENT, VALUE_DECOMPOSITION
 from ergn_rl.policies.loader import MODEL_FIELDS
+
+#: besides the policy network's :data:`MODEL_FIELDS`: the shapes of the mixer and the critic
+TRAINING_MODEL_FIELDS = (*(f"algo.{f}" for f in MODEL_FIELDS), "algo.mixing_embed_dim",
+                         "algo.ppo.critic_hidden", "algo.ppo.critic_depth",
+                         "algo.ppo.value_norm")
+#: the mixer and the MAPPO critic read the global state: built for one map and one swarm
+STATE_FIELDS = ("env.uavs", "env.size")
 
 
 @dataclass
@@ -44,11 +53,14 @@ def resume_config(cfg: DictConfig, overrides: list[str]) -> tuple[DictConfig, di
     ckpt = load_checkpoint(cfg.resume)
     saved = config_of(ckpt)
     merged = apply_cli_overrides(saved, cfg, overrides, skip=("resume",))
-    for field in MODEL_FIELDS:
-        before, after = saved.algo.get(field), merged.algo.get(field)
+    fixed = TRAINING_MODEL_FIELDS
+    if saved.algo.name in VALUE_DECOMPOSITION + POLICY_GRADIENT:
+        fixed += STATE_FIELDS
+    for field in fixed:
+        before, after = OmegaConf.select(saved, field), OmegaConf.select(merged, field)
         if before != after:
-            raise ValueError(f"invalid config: algo.{field}={after!r} cannot change on resume "
-                             f"(the checkpoint has {before!r})")
+            raise ConfigError(f"invalid config: {field}={after!r} cannot change on resume "
+                              f"(the checkpoint has {before!r})")
     path = resolve_checkpoint_path(cfg.resume)
     merged.resume = str(path)
     return merged, ckpt, path.parent.parent

@@ -1,5 +1,6 @@
-"""The training loop, top to bottom (CleanRL-style); the steps are
-:class:`~ergn_rl.training.experiment.Experiment`'s methods, the parts come from TorchRL."""
+"""The training loop, top to bottom (CleanRL-style), the same for every algorithm; the steps are
+:class:`~ergn_rl.training.experiment.Experiment`'s methods (with its algorithm part,
+:mod:`ergn_rl.training.algorithms`), the parts come from TorchRL."""
 
 from __future__ import annotations
 
@@ -40,8 +41,8 @@ def _run(cfg: DictConfig, run_dir: str | Path, ckpt: dict | None) -> dict:
     exp.open_outputs()
     with GracefulStop() as stop:
         for batch in exp.collector:
-            exp.collect(batch)                                # store the transitions
-            exp.update()                                      # DQN steps, epsilon, weights
+            exp.collect(batch)                                # replay, or the on-policy batch
+            exp.update()                                      # the algorithm's steps, schedules
             exp.log(force=stop.requested)                     # metrics.csv, logger, progress
             exp.checkpoint_if_due()                           # periodic checkpoints
             if stop.requested:

@@ -46,15 +46,17 @@ def base_env(env):
     return getattr(env, "base_env", env)
 
 
-def capture(collector, target_updater) -> dict:
+def capture(collector, target_updater=None) -> dict:
     """The loop's state after a collector batch (see the module's table)."""
-    return {"env": base_env(collector.env).world_state(),
-            "carrier": collector._carrier.cpu().clone().to_dict(),
-            "traj_pool": collector._traj_pool.state_dict(),
-            "target_updater": target_updater.state_dict()}
+    state = {"env": base_env(collector.env).world_state(),
+             "carrier": collector._carrier.cpu().clone().to_dict(),
+             "traj_pool": collector._traj_pool.state_dict()}
+    if target_updater is not None:  # (on-policy algorithms have none)
+        state["target_updater"] = target_updater.state_dict()
+    return state
 
 
-def restore(state: dict, collector, target_updater) -> None:
+def restore(state: dict, collector, target_updater=None) -> None:
     """Put a :func:`capture` back into a freshly built collector and target updater."""
     base_env(collector.env).load_world_state(state["env"])
     carrier = collector._carrier  # (the saved one also holds the last actions: rewritten
@@ -66,7 +68,8 @@ def restore(state: dict, collector, target_updater) -> None:
     saved = saved.select(*keys)
     carrier.update(saved.to(carrier.device) if carrier.device is not None else saved)
     collector._traj_pool.load_state_dict(state["traj_pool"])
-    target_updater.load_state_dict(state["target_updater"])
+    if target_updater is not None:
+        target_updater.load_state_dict(state["target_updater"])
 
 
 #: fields the saved worlds and replay buffer depend on: fixed for an exact resume

@@ -22,13 +22,14 @@ TIMING_COLUMNS = ("fps", "collect_s", "update_s", "elapsed_s", "rss_mb")
 
 
 class MetricsCSV:
-    """Append-only ``metrics.csv``; reopening (resume) keeps earlier rows and the file's own
-    columns (a run started by an older version goes on without the newer columns)."""
+    """Append-only ``metrics.csv`` with ``columns`` (:data:`COLUMNS` plus an algorithm's own);
+    reopening (resume) keeps earlier rows and the file's own columns (a run started by an older
+    version goes on without the newer columns)."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, columns: tuple[str, ...] = COLUMNS) -> None:
         self.path = Path(path)
         new = not self.path.exists() or self.path.stat().st_size == 0
-        self.columns = COLUMNS
+        self.columns = tuple(columns)
         if not new:
             with open(self.path, newline="") as fh:
                 self.columns = tuple(next(csv.reader(fh)))
