@@ -11,7 +11,9 @@ cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 shopt -s nullglob
 default_dirs=(docs/results/runs docs/results/ablation/runs/q_ergn_lstm_guide_margin_s*
-              docs/results/evaluations)
+              docs/results/best_recipe/runs docs/results/evaluations)
 # shellcheck disable=SC2206
 dirs=(${DIRS:-${default_dirs[@]}})
-$PY -m ergn_rl.report "${dirs[@]}" --ranking --out docs/results/ranking --inject docs/results.md
+existing=()
+for d in "${dirs[@]}"; do [ -d "$d" ] && existing+=("$d"); done   # a study not yet kept: skipped
+$PY -m ergn_rl.report "${existing[@]}" --ranking --out docs/results/ranking --inject docs/results.md
