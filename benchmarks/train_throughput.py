@@ -2,6 +2,9 @@
 
     .venv/bin/python benchmarks/train_throughput.py [--frames 24000] [--threads 2] [algo ...]
     .venv/bin/python benchmarks/train_throughput.py --smoke    # seconds: ERGN-LSTM, tiny run
+    .venv/bin/python benchmarks/train_throughput.py --threads 1 ergn_lstm "mappo algo.body=ergn"
+
+A variant is an ``algo=`` name, optionally followed by its own overrides in the same argument.
 
 Runs ``ergn_rl.training.loop.train`` in-process for each variant with the default config except
 ``loop.total_frames`` (and no end-of-training evaluation), then measures the steady state, i.e.
@@ -45,19 +48,24 @@ def steady_state(rows: list[dict]) -> dict:
             "paper_minutes": PAPER_FRAMES * total / frames / 60}
 
 
-def measure(algo: str, frames: int, extra: list[str]) -> dict:
+def measure(variant: str, frames: int, extra: list[str]) -> dict:
+    """Train ``variant`` ("ALGO [OVERRIDE ...]") for ``frames`` world-steps; its steady state."""
+    algo, *own = variant.split()
     with tempfile.TemporaryDirectory() as tmp:
         cfg = compose([f"algo={algo}", f"loop.total_frames={frames}", "eval.episodes=0",
-                       "logger=none", "loop.checkpoint_every=0", "loop.progress=off", *extra])
+                       "logger=none", "loop.checkpoint_every=0", "loop.progress=off", *extra,
+                       *own])
         train(cfg, tmp)
         with open(Path(tmp) / "metrics.csv") as fh:
-            return {"algo": algo, **steady_state(list(csv.DictReader(fh)))}
+            return {"algo": variant, **steady_state(list(csv.DictReader(fh)))}
 
 
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("algos", nargs="*", default=["dqn", "dgn", "ergn", "ergn_lstm"])
+    parser.add_argument("algos", nargs="*", default=["dqn", "dgn", "ergn", "ergn_lstm"],
+                        help='variants: an algo= name, optionally with overrides, e.g. '
+                             '"mappo algo.body=ergn"')
     parser.add_argument("--frames", type=int, default=24_000)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--override", action="append", default=[],

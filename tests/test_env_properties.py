@@ -279,11 +279,9 @@ def step_against_reference(env, td, refs: list, actions) -> None:
         td = env.step_mdp(stepped)
 
 
-@SETTINGS
-@given(cfg=configs(), data=st.data())
-def test_matches_reference(cfg, data):
-    """Random configs, random (possibly given) start states, random actions: the env equals the
-    reference in every emitted value, world by world, in a batch of 2."""
+def against_reference(cfg: dict, data) -> None:
+    """A batch of 2 worlds from a random (possibly given) start state, stepped with random
+    actions: the env equals the reference in every emitted value, world by world."""
     batch = 2
     env = UAVExplorationEnv(**cfg, batch_size=[batch], seed=data.draw(st.integers(0, 2**16)))
     if data.draw(st.booleans()):
@@ -300,6 +298,13 @@ def test_matches_reference(cfg, data):
     actions = (torch.tensor(data.draw(st.lists(st.integers(0, 4), min_size=n, max_size=n)))
                .view(batch, cfg["uavs"]) for _ in range(steps))
     step_against_reference(env, td, refs, actions)
+
+
+@SETTINGS
+@given(cfg=configs(), data=st.data())
+def test_matches_reference(cfg, data):
+    """Random configs, random start states, random actions: the env equals the reference."""
+    against_reference(cfg, data)
 
 
 FAULT_VALUES = [0.0, 0.3, 1.0, (0.0, 0.6), (0.5, 1.0)]
@@ -322,21 +327,7 @@ def fault_configs(draw):
 def test_matches_reference_replaying_the_fault_draws(cfg, data):
     """The fault processes on (breakdowns, losses, broken links, numbers or ranges): the
     reference replays the emitted draws and equals the env in every other emitted value."""
-    batch = 2
-    env = UAVExplorationEnv(**cfg, batch_size=[batch], seed=data.draw(st.integers(0, 2**16)))
-    if data.draw(st.booleans()):
-        pos, energy = given_state(cfg, batch, data.draw)
-        td = env.reset(TensorDict({"agents": {"position": pos, "energy": energy}},
-                                  batch_size=[batch]), set_state=True)
-    else:
-        td = env.reset()
-    refs = reference_worlds(cfg, td)
-    for w in range(batch):
-        check_world(td, refs[w], world=w)
-    n = batch * cfg["uavs"]
-    actions = (torch.tensor(data.draw(st.lists(st.integers(0, 4), min_size=n, max_size=n)))
-               .view(batch, cfg["uavs"]) for _ in range(data.draw(st.integers(1, 14))))
-    step_against_reference(env, td, refs, actions)
+    against_reference(cfg, data)
 
 
 @pytest.mark.parametrize("rescue_range", [1.0, 2.0])
