@@ -49,6 +49,7 @@ replay:                    # TorchRL replay buffer of world-steps (each row hold
 
 eval:
   episodes: 20             # greedy evaluation episodes at the end of training; 0 disables
+  seed: null               # their seed; null: the run's seed + 10000 (777 = validation episodes)
 
 hydra:
   run:

@@ -14,6 +14,7 @@ gif: true              # record world 0 as episode.gif (and its last frame as fi
 gif_every: 1           # keep every k-th frame in the GIF (the last one always)
 label: null            # name of this policy in summary.json and reports (default: the algo)
 out_dir: null          # where to write the outputs (default: the Hydra run directory)
+act_epsilon: 0.0       # each UAV's action replaced by a random one with this probability (0: greedy)
 
 hydra:
   run:

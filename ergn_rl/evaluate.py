@@ -3,11 +3,16 @@
     python -m ergn_rl.evaluate checkpoint=outputs/.../checkpoints/final.pt episodes=100
     python -m ergn_rl.evaluate checkpoint=RUN_DIR env.uavs=20      # another swarm size
     python -m ergn_rl.evaluate algo=frontier episodes=100          # a scripted baseline
+    python -m ergn_rl.evaluate checkpoint=RUN_DIR act_epsilon=0.01 # each UAV's own random action
 
 Prints a table (mean, std, 95% CI) and writes ``summary.json``, ``episodes.csv``,
 ``coverage_curve.csv``/``coverage.png`` (paper Figure 10) and ``episode.gif`` (Figures 13-14).
-A bad value, or a checkpoint whose network cannot read the scenario's observation, is refused
-with one line before Hydra writes anything.
+``act_epsilon`` (default 0: greedy, bit for bit) replaces each UAV's action by a uniform random
+one with that probability, each UAV tossing its own coin from a generator seeded by ``seed``
+(:mod:`ergn_rl.policies.noise`; scripted policies too); it is recorded in ``summary.json`` and,
+when not 0, in the default label (``ergn_lstm [eps 0.01]``). A bad value, or a checkpoint whose
+network cannot read the scenario's observation, is refused with one line before Hydra writes
+anything.
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ from ergn_rl.evaluation.outputs import format_table, save_eval_outputs
 from ergn_rl.policies import load_checkpoint, load_policy, make_scripted_policy
 from ergn_rl.policies.checkpoint import config_of
 from ergn_rl.policies.loader import check_observation_fits
+from ergn_rl.policies.noise import with_action_noise
 from ergn_rl.policies.scripted import SCRIPTED
 
 
@@ -90,14 +96,17 @@ def main(cfg: DictConfig) -> float:
     hc = HydraConfig.get()
     policy, env, label = policy_and_env(cfg, list(hc.overrides.task), device)
     torch.manual_seed(int(cfg.seed))
-    traj, frames = rollout(policy, env, gif_world=0 if cfg.gif else None,
-                           gif_every=int(cfg.gif_every))
+    epsilon = float(cfg.get("act_epsilon", 0.0))
+    traj, frames = rollout(with_action_noise(policy, epsilon, int(cfg.seed)), env,
+                           gif_world=0 if cfg.gif else None, gif_every=int(cfg.gif_every))
     result = EvalResult.from_trajectory(traj, env.base_env.size ** 2, frames)
     out_dir = cfg.out_dir or hc.runtime.output_dir
-    label = cfg.label or label or policy.module[0].variant  # the value net's variant
-    summary = save_eval_outputs(result, out_dir, label=label)
+    label = label or policy.module[0].variant  # the value net's variant
+    label = cfg.label or (f"{label} [eps {epsilon:g}]" if epsilon else label)
+    summary = save_eval_outputs(result, out_dir, label=label, act_epsilon=epsilon)
     base = env.base_env
-    print(format_table(summary, title=f"{label}: {cfg.episodes} greedy episodes, "
+    kind = f"act_epsilon={epsilon:g}" if epsilon else "greedy"
+    print(format_table(summary, title=f"{label}: {cfg.episodes} {kind} episodes, "
                        f"L={base.size} N={base.n_agents} -> {out_dir}"))
     return float(summary["coverage_final_mean"])
 

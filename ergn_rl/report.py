@@ -80,10 +80,12 @@ def find_runs(root: Path | list[Path]) -> tuple[dict, dict]:
                           run / "evaluation_final" / "summary.json")
         episodes = next((p for p in (run / "evaluation" / "episodes.csv",
                                      run / "evaluation_episodes.csv") if p.exists()), None)
-        training[_variant_label(cfg)].append({"episodes": episodes,
+        evaluation = json.loads(summary_path.read_text()) if summary_path else None
+        eps = (evaluation or {}).get("act_epsilon", 0.0)  # evaluated under action noise
+        training[_variant_label(cfg, eps)].append({"episodes": episodes,
             "final_eval": json.loads(final_path.read_text()) if final_path.exists() else None,
             "dir": run, "seed": cfg["seed"], "metrics": read_csv(metrics),
-            "eval": json.loads(summary_path.read_text()) if summary_path else None,
+            "eval": evaluation,
             "curve": curve,
             "train": json.loads(train_summary.read_text()) if train_summary.exists() else {}})
     for summary in sorted(p for r in roots for p in r.rglob("summary.json")):
@@ -113,12 +115,15 @@ def _cell(evals: list[dict], key: str, scale: float = 1.0) -> str:
     return f"{s['mean']:.1f} ± {s['ci95']:.1f}"
 
 
-def _variant_label(cfg: dict) -> str:
+def _variant_label(cfg: dict, act_epsilon: float = 0.0) -> str:
     """``dgn`` for ``recipe=default`` (and runs older than recipes), ``dgn [paper]`` else;
-    a PPO or QMIX run on a non-MLP body is named for both (``mappo_ergn``)."""
+    a PPO or QMIX run on a non-MLP body is named for both (``mappo_ergn``); a run evaluated
+    with ``act_epsilon`` names it too (``dgn [guide_margin, eps 0.01]``, ``dgn [eps 0.01]``)."""
     recipe = cfg.get("recipe_name")
     name = policy_label(cfg["algo"])
-    return name if recipe in (None, "default", "unnamed") else f"{name} [{recipe}]"
+    tags = [] if recipe in (None, "default", "unnamed") else [recipe]
+    tags += [f"eps {act_epsilon:g}"] if act_epsilon else []
+    return f"{name} [{', '.join(tags)}]" if tags else name
 
 
 def build_table(training: dict, eval_only: dict) -> tuple[str, list[dict]]:

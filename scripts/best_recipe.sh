@@ -14,18 +14,10 @@ SWEEP=${1:-multirun/best_recipe}
 ALGOS=${ALGOS:-ergn,dgn,dqn}
 SEEDS=${SEEDS:-0,1,2,3,4}
 OUT=docs/results/best_recipe/runs
-if [ -z "${SKIP_TRAIN:-}" ]; then
-  jobs=$(mktemp)
-  for a in ${ALGOS//,/ }; do for s in ${SEEDS//,/ }; do
-    echo "q_${a}_guide_margin_s$s algo=$a recipe=guide_margin seed=$s loop.total_frames=800000"
-  done; done > "$jobs"
-  PY=$PY bash scripts/queue.sh "$jobs" "$SWEEP" 2
-  rm -f "$jobs"
-fi
-export PY REUSE_EVAL=1
-{ ls -d "$SWEEP"/*_s*/ 2>/dev/null || true; } | xargs -r -P 2 -I{} bash scripts/select_and_evaluate.sh {}
-for run in "$SWEEP"/*_s*/; do
-  [ -f "$run/evaluation_final/summary.json" ] || continue
-  PY=$PY bash scripts/keep_run.sh "$run" "$OUT/$(basename "$run")"
-done
+jobs=$(mktemp)
+for a in ${ALGOS//,/ }; do for s in ${SEEDS//,/ }; do
+  echo "q_${a}_guide_margin_s$s algo=$a recipe=guide_margin seed=$s loop.total_frames=800000"
+done; done > "$jobs"
+PY=$PY bash scripts/train_and_keep.sh "$jobs" "$SWEEP" "$OUT"
+rm -f "$jobs"
 PY=$PY bash scripts/ranking.sh

@@ -3,7 +3,8 @@ one-line errors of the entry points.
 
 | file        | what it holds                                                            |
 |-------------|--------------------------------------------------------------------------|
-| schema.py   | ``FIELDS``: every field's type and range; ``validate_config``            |
+| schema.py   | ``FIELDS``: every field's type and range; ``validate_config``; the       |
+|             | evaluation's and the search's own fields (``EVAL_FIELDS``, ``SEARCH_FIELDS``) |
 | compose.py  | ``conf_dir`` (checkout or wheel), ``compose_config``, CLI overrides      |
 | cli.py      | user errors as one line on stderr, unknown group options                  |
 """

@@ -154,6 +154,8 @@ FIELDS: dict[str, Field] = {
     "logger.project": Field(lambda x: isinstance(x, str), "a name"),
     "logger.mode": one_of("offline", "online", "disabled"),
     "eval.episodes": int_at_least(0),
+    "eval.seed": Field(lambda x: x is None or (_int(x) and x >= 0),
+                       "an integer >= 0, or null (seed + 10000)"),
 }
 
 _BODY = {"algo.body": one_of(*BODIES), "algo.skip": BOOL}
@@ -182,6 +184,23 @@ ALGO_FIELDS: dict[str, dict[str, Field]] = {
     "ippo": {**_BODY, **_PPO},
 }
 
+#: the search config's own fields (``python -m ergn_rl.search``; ``conf/search.yaml``)
+SEARCH_FIELDS: dict[str, Field] = {
+    "space": Field(lambda x: isinstance(x, str) and x.isidentifier(), "a search space name"),
+    "params": Field(lambda x: isinstance(x, dict), "field: distribution entries"),
+    "fixed": Field(lambda x: isinstance(x, list) and all(isinstance(o, str) for o in x),
+                   "a list of train overrides"),
+    "n_trials": int_at_least(1),
+    "jobs": int_at_least(1),
+    "threads": int_at_least(1),
+    "sampler_seed": int_at_least(0),
+    "seed_offset": int_at_least(0),
+    "val_episodes": int_at_least(1),
+    "val_seed": int_at_least(0),
+    "keep_replay": BOOL,
+    "report_only": BOOL,
+}
+
 #: the evaluation config's own fields (``env.*`` and ``algo.name`` as above)
 EVAL_FIELDS: dict[str, Field] = {
     "checkpoint": Field(lambda x: x is None or isinstance(x, str), "a .pt file, a run dir or null"),
@@ -192,6 +211,7 @@ EVAL_FIELDS: dict[str, Field] = {
     "gif_every": int_at_least(1),
     "label": Field(lambda x: x is None or isinstance(x, str), "a name or null"),
     "out_dir": Field(lambda x: x is None or isinstance(x, str), "a directory or null"),
+    "act_epsilon": number_in(0.0, 1.0),  # each UAV's own random action (policies/noise.py)
 }
 
 

@@ -10,6 +10,7 @@ from tensordict import TensorDict
 from ergn_rl.envs import make_env
 from ergn_rl.evaluation.rollout import rollout
 from ergn_rl.evaluation.stats import mean_ci
+from ergn_rl.policies.noise import with_action_noise
 
 
 @dataclass
@@ -88,10 +89,14 @@ class EvalResult:
 
 def evaluate_policy(policy, scenario: dict, episodes: int = 100, seed: int = 0,
                     device="cpu", primers: tuple = (), gif_world: int | None = None,
-                    gif_every: int = 1, max_steps: int | None = None) -> EvalResult:
+                    gif_every: int = 1, max_steps: int | None = None,
+                    act_epsilon: float = 0.0) -> EvalResult:
     """Roll ``policy`` out greedily for ``episodes`` episodes of ``scenario`` (env fields),
-    all in one vectorised env of ``batch_size=[episodes]`` (see :func:`.rollout.rollout`)."""
+    all in one vectorised env of ``batch_size=[episodes]`` (see :func:`.rollout.rollout`).
+    ``act_epsilon``: each UAV's action replaced by a random one with that probability, its
+    noise seeded from ``seed`` (:func:`ergn_rl.policies.noise.with_action_noise`)."""
     env = make_env(scenario, episodes, device, seed, primers)
+    policy = with_action_noise(policy, act_epsilon, seed)
     traj, frames = rollout(policy, env, max_steps, gif_world, gif_every)
     cells = env.base_env.size ** 2
     env.close()

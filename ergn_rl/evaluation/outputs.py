@@ -58,13 +58,14 @@ def write_curve(curve, path: Path) -> None:
 
 
 def save_eval_outputs(result: EvalResult, out_dir: str | Path, label: str = "policy",
-                      plot: bool = True) -> dict:
+                      plot: bool = True, **fields) -> dict:
     """Write ``summary.json``, ``episodes.csv``, ``coverage_curve.csv``, ``healthy_curve.csv``
     (+ ``coverage.png``, ``episode.gif`` and ``final_frame.png`` when frames were recorded) into
-    ``out_dir``; return the summary."""
+    ``out_dir``; return the summary. ``fields`` (e.g. ``act_epsilon=0.01``) go into the
+    summary after the label."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    summary = {"label": label, **result.summary()}
+    summary = {"label": label, **fields, **result.summary()}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     with open(out / "episodes.csv", "w", newline="") as fh:
         w = csv.writer(fh)

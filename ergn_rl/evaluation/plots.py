@@ -150,11 +150,12 @@ def plot_ranking(rows: list[dict], pairs: list[dict], out: str | Path,
     adjacent = [p for p in pairs if [r["method"] for r in rows].index(p["y"])
                 == [r["method"] for r in rows].index(p["x"]) + 1]
     if adjacent:
-        probs = {f"{p['x']},{p['y']}": np.array([p["p"]]) for p in adjacent}
-        cis = {f"{p['x']},{p['y']}": np.array([[p["lo"]], [p["hi"]]]) for p in adjacent}
+        sep = "|"  # not rliable's ",": a label may hold one ("dgn [guide_margin, eps 0.02]")
+        probs = {f"{p['x']}{sep}{p['y']}": np.array([p["p"]]) for p in adjacent}
+        cis = {f"{p['x']}{sep}{p['y']}": np.array([[p["lo"]], [p["hi"]]]) for p in adjacent}
         ax = plot_utils.plot_probability_of_improvement(
-            probs, cis, figsize=(4.8, 0.5 * len(adjacent) + 1.2), ticklabelsize="small",
-            labelsize="small")
+            probs, cis, pair_separator=sep, figsize=(4.8, 0.5 * len(adjacent) + 1.2),
+            ticklabelsize="small", labelsize="small")
         ax.figure.savefig(Path(out).with_name(Path(out).stem + "_improvement.png"),
                           bbox_inches="tight", dpi=110)
         plt.close(ax.figure)

@@ -29,6 +29,7 @@ from ergn_rl.policies.loader import (
     make_value_net_from_cfg,
     policy_from_checkpoint,
 )
+from ergn_rl.policies.noise import ActionNoise, noise_seed, with_action_noise
 from ergn_rl.policies.scripted import (
     SCRIPTED,
     FrontierExplorer,
@@ -39,6 +40,7 @@ from ergn_rl.policies.scripted import (
 )
 
 __all__ = [
+    "ActionNoise",
     "BODIES",
     "CheckpointError",
     "DQN_LOSS_KEYS",
@@ -58,8 +60,10 @@ __all__ = [
     "make_scripted_policy",
     "make_value_net_from_cfg",
     "make_value_network",
+    "noise_seed",
     "policy_from_checkpoint",
     "save_checkpoint",
     "upgrade",
     "value_net_primers",
+    "with_action_noise",
 ]

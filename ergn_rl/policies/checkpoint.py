@@ -67,7 +67,7 @@ _ADDED_DEFAULTS = {
     "env.near_offsets": True, "algo.lstm_cell": "raw", "algo.dueling": False,
     "recipe_name": "unnamed", "td.margin_coef": 0.0, "td.margin": 0.8,
     "loop.exact_resume": False, "speed.fused_adam": False,
-    "speed.fast_kernels": False, "speed.autocast": None,
+    "speed.fast_kernels": False, "speed.autocast": None, "eval.seed": None,
 }
 
 

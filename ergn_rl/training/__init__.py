@@ -13,4 +13,8 @@
 | exploration.py  | epsilon-greedy with a scripted guide                                    |
 | checkpoints.py  | what a training checkpoint holds, and resuming from one                 |
 | progress.py     | metrics.csv, TorchRL loggers, progress bar / log lines                  |
+| search.py       | ``python -m ergn_rl.search``: the plan, the study, the loop over trials |
+| search_trial.py | one trial: its training (or resume), its validation score              |
+| search_space.py | Hydra's Optuna sweeper syntax -> Optuna distributions, train overrides  |
+| search_report.py| a search's trials.csv, best.yaml, importance and plots                  |
 """

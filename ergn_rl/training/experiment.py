@@ -230,7 +230,7 @@ class Experiment:
         if self.cfg.eval.episodes and not interrupted:
             result = evaluate_policy(self.algo.actor, self.scenario,
                                      episodes=int(self.cfg.eval.episodes),
-                                     seed=int(self.cfg.seed) + 10_000, device=self.device,
+                                     seed=self.eval_seed(), device=self.device,
                                      primers=self.algo.primers)
             summary["eval"] = save_eval_outputs(result, self.run_dir / "eval",
                                                 label=policy_label(self.cfg.algo))
@@ -241,6 +241,12 @@ class Experiment:
         (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
         log.info("done: %s", json.dumps({k: v for k, v in summary.items() if k != "eval"}))
         return summary
+
+    def eval_seed(self) -> int:
+        """The end-of-training evaluation's seed: ``eval.seed``, or (null, and in configs saved
+        before it existed) the run's seed + 10000."""
+        seed = self.cfg.eval.get("seed")
+        return int(self.cfg.seed) + 10_000 if seed is None else int(seed)
 
 
 def episode_metrics(batch: TensorDictBase) -> dict:
