@@ -44,6 +44,7 @@ from ergn_rl.training.search import (
     plan_search,
     run_search,
 )
+from ergn_rl.training.search_report import write_report
 from ergn_rl.training.search_space import quote
 
 
@@ -52,8 +53,6 @@ from ergn_rl.training.search_space import quote
 def main(cfg: DictConfig) -> float:
     plan = plan_search(cfg, HydraConfig.get().run.dir)
     if plan.report_only:
-        from ergn_rl.training.search_report import write_report
-
         study = open_study(plan.sweep_dir, plan.sampler_seed, create=False)
         for name, path in write_report(study, plan.sweep_dir).items():
             print(f"{name}: {path}")

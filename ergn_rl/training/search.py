@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import logging
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
-from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -33,6 +32,8 @@ from ergn_rl.config import ConfigError, conf_dir, resolve_device, validate_train
 from ergn_rl.config.cli import compose_command, hydra_errors_in_one_line
 from ergn_rl.config.compose import group_options
 from ergn_rl.config.schema import SEARCH_FIELDS, check_fields
+from ergn_rl.training.search_plan import SearchPlan
+from ergn_rl.training.search_report import write_report
 from ergn_rl.training.search_space import as_override, corner_values, flatten, parse_distribution
 from ergn_rl.training.search_trial import (
     STOP,
@@ -47,27 +48,6 @@ log = logging.getLogger("ergn_rl")
 
 #: train fields the search sets for every trial, refused as fixed overrides
 SEARCH_OWNED = ("seed", "resume", "overwrite")
-
-
-@dataclass(frozen=True)
-class SearchPlan:
-    """Everything a search needs, checked (:func:`plan_search`) before any work."""
-
-    sweep_dir: Path
-    space: str
-    base: tuple[str, ...]           # the space's fixed overrides, then the command line's
-    texts: dict                     # field -> distribution as written
-    distributions: dict             # field -> optuna distribution
-    n_trials: int
-    jobs: int
-    threads: int
-    sampler_seed: int
-    seed_offset: int
-    val_episodes: int
-    val_seed: int
-    keep_replay: bool
-    report_only: bool
-    device: str
 
 
 # --- the plan: the space, the command line, every check before work -----------------------
@@ -244,8 +224,6 @@ def run_search(plan: SearchPlan) -> float:
     exists), ``plan.jobs`` at a time; returns the best value (NaN if none). The tables and
     plots are written whatever happens; a stop or a failed trial raises after."""
     import optuna
-
-    from ergn_rl.training.search_report import write_report
 
     optuna.logging.disable_default_handler()  # Optuna's lines go where ours go (search.log)
     optuna.logging.enable_propagation()

@@ -22,7 +22,6 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import torch
 
@@ -30,10 +29,8 @@ from ergn_rl.envs import scenario_fields
 from ergn_rl.evaluation import evaluate_policy
 from ergn_rl.policies import load_checkpoint, policy_from_checkpoint
 from ergn_rl.policies.checkpoint import config_of
+from ergn_rl.training.search_plan import SearchPlan
 from ergn_rl.training.search_space import as_override
-
-if TYPE_CHECKING:
-    from ergn_rl.training.search import SearchPlan
 
 log = logging.getLogger("ergn_rl")
 
