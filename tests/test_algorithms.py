@@ -31,6 +31,7 @@ from ergn_rl.policies import load_policy
 from ergn_rl.policies.factory import LOGITS
 from ergn_rl.training.algorithms.ppo import ADVANTAGE, LOG_PROB, STATE_VALUE, VALUE_TARGET
 from ergn_rl.training.experiment import Experiment
+from ergn_rl.training.exploration import GUIDE_ACTION
 from ergn_rl.training.loop import train
 from ergn_rl.training.progress import TIMING_COLUMNS
 from tests.conftest import TINY, compose
@@ -77,6 +78,19 @@ def test_value_decomposition_loss_is_the_hand_worked_team_td_error(algo, tmp_pat
     assert (steps > 1).any()  # the n-step discount was exercised
     if algo == "vdn":
         assert torch.allclose(q_tot(sample, chosen), chosen.sum((-2, -1)))
+
+
+def test_value_decomposition_under_guide_margin_is_the_recipe_without_its_margin(tmp_path):
+    """QMixerLoss has no large-margin term: recipe=guide_margin trains QMIX exactly as
+    recipe=default (the same observation, exploration and reward; no guide actions stored)."""
+    runs = [_experiment(tmp_path / r, "qmix", f"recipe={r}") for r in ("default", "guide_margin")]
+    assert [exp.cfg.td.margin_coef for exp in runs] == [0.0, 1.0]
+    batches = []
+    for exp in runs:
+        assert not exp.algo.learn_guide and GUIDE_ACTION not in exp.algo.keys
+        torch.manual_seed(0)
+        batches.append(exp.buffer.sample())
+    assert (batches[0] == batches[1]).all()
 
 
 # --- MAPPO / IPPO ---------------------------------------------------------------------------
@@ -176,7 +190,6 @@ def test_an_exact_resume_is_the_run_that_never_stopped(algo, tmp_path):
     (["algo=ippo", "algo.ppo.clip_epsilon=0"], "algo.ppo.clip_epsilon=0; allowed: a number in (0"),
     (["algo=mappo", "algo.ppo.value_norm=running"],
      "algo.ppo.value_norm='running'; allowed: popart | none"),
-    (["algo=qmix", "recipe=guide_margin"], "td.margin_coef=1.0; allowed: 0 with algo=qmix"),
     (["algo=vdn", "algo.body=ergn_lstm", "replay.seq_len=4", "td.n_step=1"],
      "replay.seq_len=4; allowed: 1 with algo=vdn"),
 ])

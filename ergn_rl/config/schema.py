@@ -323,14 +323,11 @@ def check_prioritized_available() -> None:
 
 
 def _check_value_decomposition(cfg: DictConfig) -> None:
-    """``qmix`` / ``vdn``: ``QMixerLoss`` has no large-margin term and trains on single
-    transitions."""
+    """``qmix`` / ``vdn`` train on single transitions (``QMixerLoss``; ``td.margin_coef``, a
+    term of the DQN family's loss, is unused there)."""
     name = cfg.algo.name
     if name not in VALUE_DECOMPOSITION:
         return
-    check(not cfg.td.margin_coef, "td.margin_coef", cfg.td.margin_coef,
-          f"0 with algo={name} (QMixerLoss has no large-margin term; use a recipe without it, "
-          "e.g. recipe=default)")
     check(cfg.replay.seq_len == 1, "replay.seq_len", cfg.replay.seq_len,
           f"1 with algo={name} (QMIX / VDN train on single transitions)")
 

@@ -40,13 +40,16 @@ class DQN(Algorithm):
     """Off-policy value learning from replay; subclasses change the loss (:meth:`make_loss`)
     and what a stored transition holds (:meth:`transitions`)."""
 
+    #: whether the loss has the large-margin term of ``td.margin_coef`` (``recipe=guide_margin``)
+    margin_term = True
+
     def __init__(self, cfg, probe, device: torch.device, run_dir: Path) -> None:
         super().__init__(cfg, device, run_dir)
         self.value_net = make_value_net_from_cfg(cfg.algo, probe.obs_dim, device)
         self.primers = tuple(value_net_primers(self.value_net, probe.n_agents))
         action_spec = probe.full_action_spec_unbatched.to(device)
         self.actor = make_qvalue_actor(self.value_net, action_spec)
-        self.learn_guide = float(cfg.td.margin_coef) > 0
+        self.learn_guide = self.margin_term and float(cfg.td.margin_coef) > 0
         self.explore_policy, self.egreedy = B.make_exploration(
             self.actor, action_spec, cfg.explore, device, record_guide=self.learn_guide)
         speed = cfg.get("speed") or OmegaConf.create(SPEED_EXACT)

@@ -16,8 +16,9 @@ method alone. What changes:
 | stored      | also the global state's inputs (map, positions, energies, health)         |
 
 TorchRL's ``QMixerLoss`` bootstraps with the target network's own greedy actions (no double
-Q-learning: ``td.double_dqn`` does not apply) and has no large-margin term (``td.margin_coef``
-must be 0).
+Q-learning: ``td.double_dqn`` does not apply) and has no large-margin term: ``td.margin_coef``
+(``recipe=guide_margin``) is a term of the DQN family's loss and is not used here, so QMIX / VDN
+train on the recipe's observation, exploration and reward alone (no guide actions are stored).
 """
 
 from __future__ import annotations
@@ -56,6 +57,8 @@ def make_mixer(name: str, probe, embed_dim: int, device) -> TensorDictModule:
 
 class QMix(DQN):
     """The DQN path with ``QMixerLoss`` (see the module's table)."""
+
+    margin_term = False
 
     def __init__(self, cfg, probe, device, run_dir) -> None:
         super().__init__(cfg, probe, device, run_dir)
