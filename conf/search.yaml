@@ -16,6 +16,8 @@ val_episodes: 100    # validation episodes of each trial's final checkpoint
 val_seed: 777        # their seed: ergn_rl.select's validation seed (never the test seed 12345)
 keep_replay: false   # false: a finished trial's replay dump (checkpoints/replay_*) is deleted
 report_only: false   # true: write the tables and plots of the existing study, train nothing
+keep_copy: null      # a path (.db): the study is copied there after every trial, and a sweep folder
+                     # without optuna.db starts from it (a search that outlives its machine)
 
 hydra:
   run:

@@ -42,6 +42,7 @@ from ergn_rl.training.search import (
     check_same_search,
     open_study,
     plan_search,
+    restore_copy,
     run_search,
 )
 from ergn_rl.training.search_report import write_report
@@ -52,6 +53,7 @@ from ergn_rl.training.search_space import quote
 @user_errors_in_one_line
 def main(cfg: DictConfig) -> float:
     plan = plan_search(cfg, HydraConfig.get().run.dir)
+    restore_copy(plan)
     if plan.report_only:
         study = open_study(plan.sweep_dir, plan.sampler_seed, create=False)
         for name, path in write_report(study, plan.sweep_dir).items():
@@ -114,6 +116,7 @@ def claim_sweep_dir(argv: list[str]) -> contextlib.AbstractContextManager:
     with hydra_errors_in_one_line():
         sweep_dir = str(cfg.hydra.run.dir)
     plan = plan_search(cfg, sweep_dir)
+    restore_copy(plan)
     if plan.report_only:
         open_study(plan.sweep_dir, create=False)
         return contextlib.nullcontext()

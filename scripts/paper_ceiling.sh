@@ -5,7 +5,9 @@
 #  1. the search: python -m ergn_rl.search space=paper_open (30 trials of ERGN-LSTM under
 #     recipe=paper at 800k world-steps, two at a time; a rerun runs the remainder and resumes
 #     unfinished trials) into SWEEP (default multirun/search/paper_open); SKIP_SEARCH=1 only
-#     rewrites its tables and plots;
+#     rewrites its tables and plots. The study is copied to OUT/optuna.db after every trial
+#     (keep_copy, committed with the results), and a SWEEP without its optuna.db starts from
+#     that copy, so the search goes on from another machine or a fresh clone;
 #  2. the best trial's choices (SWEEP/best.yaml), which conf/recipe/paper_tuned.yaml must hold
 #     (written by hand from best.yaml; until it exists the script stops after step 1 and 4);
 #  3. the confirmation: DQN, DGN, ERGN and ERGN-LSTM under recipe=paper_tuned, seeds 0-4 (the
@@ -30,9 +32,11 @@ DOC=${DOC:-docs/results.md}
 mkdir -p "$OUT"
 
 if [ -z "${SKIP_SEARCH:-}" ]; then
-  $PY -m ergn_rl.search space=paper_open n_trials="${N_TRIALS:-30}" hydra.run.dir="$SWEEP"
-elif [ -f "$SWEEP/optuna.db" ]; then
-  $PY -m ergn_rl.search space=paper_open report_only=true hydra.run.dir="$SWEEP"
+  $PY -m ergn_rl.search space=paper_open n_trials="${N_TRIALS:-30}" hydra.run.dir="$SWEEP" \
+    keep_copy="$OUT/optuna.db"
+elif [ -f "$SWEEP/optuna.db" ] || [ -f "$OUT/optuna.db" ]; then
+  $PY -m ergn_rl.search space=paper_open report_only=true hydra.run.dir="$SWEEP" \
+    keep_copy="$OUT/optuna.db"
 fi
 for f in trials.csv best.yaml importance.csv slice.png importance.png; do
   if [ -f "$SWEEP/$f" ]; then cp "$SWEEP/$f" "$OUT/"; fi

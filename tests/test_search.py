@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
@@ -183,6 +184,25 @@ def test_a_trial_a_killed_search_left_running_resumes_in_its_own_directory(tmp_p
     assert retry.user_attrs["dir"] == 0 and retry.user_attrs["retry_of"] == 0
     assert retry.params == trials[0].params
     assert any(p.name.startswith("2.unfinished.") for p in (plan.sweep_dir / "trials").iterdir())
+
+
+def test_a_kept_copy_outlives_the_sweep_folder(tmp_path, monkeypatch):
+    """keep_copy: the study is copied after every trial; a lost sweep folder (another machine)
+    starts from the copy and runs only the remainder."""
+    monkeypatch.setattr(S, "run_trial", _fake_trial)
+    kept = tmp_path / "kept" / "optuna.db"
+    plan = replace(_plan(tmp_path, 2, jobs=1), keep_copy=kept)
+    S.run_search(plan)
+    first = [t.params for t in S.open_study(plan.sweep_dir).trials]
+    copied = optuna.load_study(study_name="search", storage=f"sqlite:///{kept}")
+    assert [t.params for t in copied.trials] == first and S.completed(copied) == 2
+    shutil.rmtree(plan.sweep_dir)
+    S.run_search(replace(plan, n_trials=3))
+    trials = S.open_study(plan.sweep_dir).trials
+    assert [t.params for t in trials[:2]] == first and S.completed(S.open_study(
+        plan.sweep_dir)) == 3
+    assert S.completed(optuna.load_study(study_name="search", storage=f"sqlite:///{kept}")) == 3
+    assert not S.restore_copy(plan)  # a folder with its own study keeps it
 
 
 def test_a_folder_continues_only_its_own_search(tmp_path, monkeypatch):

@@ -199,6 +199,8 @@ SEARCH_FIELDS: dict[str, Field] = {
     "val_seed": int_at_least(0),
     "keep_replay": BOOL,
     "report_only": BOOL,
+    "keep_copy": Field(lambda x: x is None or (isinstance(x, str) and x.endswith(".db")),
+                       "a path ending in .db or null"),
 }
 
 #: the evaluation config's own fields (``env.*`` and ``algo.name`` as above)

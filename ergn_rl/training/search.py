@@ -14,6 +14,9 @@
 |              | episodes (``val_episodes``, ``val_seed``: ergn_rl.select's 777)           |
 | resume       | ``n_trials`` is the study's total; a trial a dead search left unfinished |
 |              | is retried in its own directory and resumes there exactly               |
+| keep_copy    | the study copied there after every trial (SQLite's backup, then a rename);|
+|              | a sweep folder without ``optuna.db`` starts from that copy (another       |
+|              | machine, a lost folder: its trials restart, its finished ones stay)      |
 
 The tables and plots of a study are :mod:`ergn_rl.training.search_report`'s.
 """
@@ -21,6 +24,8 @@ The tables and plots of a study are :mod:`ergn_rl.training.search_report`'s.
 from __future__ import annotations
 
 import logging
+import os
+import sqlite3
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from pathlib import Path
 
@@ -85,7 +90,8 @@ def plan_search(cfg: DictConfig, sweep_dir: str | Path) -> SearchPlan:
                       int(cfg.n_trials), int(cfg.jobs), int(cfg.threads), int(cfg.sampler_seed),
                       int(cfg.seed_offset), int(cfg.val_episodes), int(cfg.val_seed),
                       bool(cfg.keep_replay), bool(cfg.report_only),
-                      str(resolve_device(train_cfg.device)))
+                      str(resolve_device(train_cfg.device)),
+                      Path(cfg.keep_copy) if cfg.get("keep_copy") else None)
 
 
 def compose_train(overrides: list[str]) -> DictConfig:
@@ -170,6 +176,29 @@ def open_study(sweep_dir: Path, sampler_seed: int = 0, create: bool = True):
     return study
 
 
+def restore_copy(plan: SearchPlan) -> bool:
+    """A sweep folder without a study starts from ``plan.keep_copy`` when it exists."""
+    db = plan.sweep_dir / "optuna.db"
+    if plan.keep_copy is None or db.is_file() or not plan.keep_copy.is_file():
+        return False
+    db.parent.mkdir(parents=True, exist_ok=True)
+    save_copy(plan.keep_copy, db)
+    log.info("search %s: the study starts from its kept copy %s", plan.sweep_dir, plan.keep_copy)
+    return True
+
+
+def save_copy(src: Path, dst: Path) -> None:
+    """``src`` (a live SQLite study) to ``dst``, consistent (SQLite's online backup) and
+    atomic (written beside it, then renamed over it)."""
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dst.with_name(f".{dst.name}.tmp")
+    with sqlite3.connect(src) as a, sqlite3.connect(tmp) as b:
+        a.backup(b)
+    b.close()
+    a.close()
+    os.replace(tmp, dst)
+
+
 def what_is_searched(plan: SearchPlan) -> dict:
     """The fixed overrides and the distributions: what a study's trials mean."""
     return {"base": list(plan.base), "params": dict(plan.texts)}
@@ -227,6 +256,7 @@ def run_search(plan: SearchPlan) -> float:
 
     optuna.logging.disable_default_handler()  # Optuna's lines go where ours go (search.log)
     optuna.logging.enable_propagation()
+    restore_copy(plan)
     check_same_search(plan)
     study = open_study(plan.sweep_dir, plan.sampler_seed)
     study.set_user_attr("searched", what_is_searched(plan))
@@ -274,6 +304,8 @@ def run_trials(study, plan: SearchPlan, todo: int) -> list[Exception]:
                 error = tell(study, running.pop(future), future)
                 if error is not None:
                     errors.append(error)
+                if plan.keep_copy is not None:
+                    save_copy(plan.sweep_dir / "optuna.db", plan.keep_copy)
     return errors
 
 
@@ -305,4 +337,4 @@ def best_value(study) -> float:
 
 
 __all__ = ["SearchPlan", "TrialFailed", "TrialInterrupted", "open_study", "plan_search",
-           "run_search"]
+           "restore_copy", "run_search", "save_copy"]

@@ -26,3 +26,4 @@ class SearchPlan:
     keep_replay: bool
     report_only: bool
     device: str
+    keep_copy: Path | None = None   # a copy of the study outside the sweep folder (keep_copy)
