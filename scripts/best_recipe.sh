@@ -1,23 +1,32 @@
 #!/usr/bin/env bash
-# Every variant under recipe=guide_margin (issue "Which method should a swarm use?"): DQN, DGN
-# and ERGN, seeds 0-4 at the paper's scale (ERGN-LSTM's five are the attribution study's),
-# through the studies' queue (two runs at a time, one thread each; run again, it trains only what
-# has not finished), each picked on 100 validation episodes and measured on 500 test episodes
-# (select_and_evaluate.sh's defaults), kept under docs/results/best_recipe/runs/, then the
-# ranking (scripts/ranking.sh).
+# Every method under one recipe (issue "Which method should a swarm use?"; default
+# recipe=guide_margin): the paper's DQN, DGN, ERGN and ERGN-LSTM, QMIX, VDN, MAPPO and IPPO (MLP
+# bodies) and MAPPO with the ERGN body (mappo_ergn: algo=mappo algo.body=ergn), seeds 0-4 at the
+# paper's scale, through the studies' queue (two runs at a time, one thread each; run again, it
+# trains only what has not finished), each picked on 100 validation episodes and measured on 500
+# test episodes (select_and_evaluate.sh's defaults), kept under docs/results/best_recipe/runs/,
+# then the ranking (scripts/ranking.sh).
 #   bash scripts/best_recipe.sh [SWEEP_DIR]        (default multirun/best_recipe)
-#   ALGOS=dgn SEEDS=5,6,7,8,9 bash scripts/best_recipe.sh     more seeds of one variant
+#   ALGOS=dgn SEEDS=5,6,7,8,9 bash scripts/best_recipe.sh     more seeds of one method
+#   ALGOS=mappo,ippo RECIPE=no_rescue_credit bash scripts/best_recipe.sh   another recipe
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 SWEEP=${1:-multirun/best_recipe}
-ALGOS=${ALGOS:-ergn,dgn,dqn}
+ALGOS=${ALGOS:-dqn,dgn,ergn,ergn_lstm,qmix,vdn,mappo,ippo,mappo_ergn}
 SEEDS=${SEEDS:-0,1,2,3,4}
+RECIPE=${RECIPE:-guide_margin}
 OUT=docs/results/best_recipe/runs
 jobs=$(mktemp)
-for a in ${ALGOS//,/ }; do for s in ${SEEDS//,/ }; do
-  echo "q_${a}_guide_margin_s$s algo=$a recipe=guide_margin seed=$s loop.total_frames=800000"
-done; done > "$jobs"
+for a in ${ALGOS//,/ }; do
+  case $a in   # METHOD_BODY: a method over another network body (algo.body)
+    mappo_*|ippo_*|qmix_*|vdn_*) algo="algo=${a%%_*} algo.body=${a#*_}" ;;
+    *) algo="algo=$a" ;;
+  esac
+  for s in ${SEEDS//,/ }; do
+    echo "q_${a}_${RECIPE}_s$s $algo recipe=$RECIPE seed=$s loop.total_frames=800000"
+  done
+done > "$jobs"
 PY=$PY bash scripts/train_and_keep.sh "$jobs" "$SWEEP" "$OUT"
 rm -f "$jobs"
 PY=$PY bash scripts/ranking.sh
