@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from collections import defaultdict
 from pathlib import Path
 
@@ -60,10 +61,13 @@ NAN = float("nan")
 
 
 def find_runs(root: Path | list[Path]) -> tuple[dict, dict]:
-    """``(training, eval_only)``: variant -> list of run records, from one folder or several."""
+    """``(training, eval_only)``: variant -> list of run records, from one folder or several.
+    A variant's seed found again in a later folder replaces the earlier run (a study rerun
+    under a newer protocol: ``docs/results/ablation/runs`` then ``best_recipe/runs``)."""
     roots = root if isinstance(root, list) else [root]
     training, eval_only = defaultdict(list), defaultdict(list)
-    for metrics in sorted(m for r in roots for m in r.rglob("metrics.csv")):
+    found = {m: i for i, r in enumerate(roots) for m in r.rglob("metrics.csv")}
+    for metrics in sorted(found):
         run = metrics.parent
         cfg = yaml.safe_load((run / "config.yaml").read_text())
         # a run folder as trained, or as kept by scripts/keep_run.sh (flat evaluation_* files)
@@ -82,7 +86,10 @@ def find_runs(root: Path | list[Path]) -> tuple[dict, dict]:
                                      run / "evaluation_episodes.csv") if p.exists()), None)
         evaluation = json.loads(summary_path.read_text()) if summary_path else None
         eps = (evaluation or {}).get("act_epsilon", 0.0)  # evaluated under action noise
-        training[_variant_label(cfg, eps)].append({"episodes": episodes,
+        label = _variant_label(cfg, eps)
+        if not _keep_latest(training[label], cfg["seed"], found[metrics], run):
+            continue
+        training[label].append({"root": found[metrics], "episodes": episodes,
             "final_eval": json.loads(final_path.read_text()) if final_path.exists() else None,
             "dir": run, "seed": cfg["seed"], "metrics": read_csv(metrics),
             "eval": evaluation,
@@ -99,6 +106,18 @@ def find_runs(root: Path | list[Path]) -> tuple[dict, dict]:
                                              "episodes": episodes if episodes.exists() else None,
                                              "curve": run / "coverage_curve.csv"})
     return training, eval_only
+
+
+def _keep_latest(records: list[dict], seed: int, root: int, run: Path) -> bool:
+    """Whether the run of ``seed`` from folder number ``root`` belongs in ``records``: a run of
+    the same seed from a later folder wins (the earlier one is removed, or this one skipped)."""
+    for old in [r for r in records if r["seed"] == seed and r["root"] != root]:
+        if old["root"] > root:
+            print(f"report: {old['dir']} replaces {run} (seed {seed})", file=sys.stderr)
+            return False
+        print(f"report: {run} replaces {old['dir']} (seed {seed})", file=sys.stderr)
+        records.remove(old)
+    return True
 
 
 def _cell(evals: list[dict], key: str, scale: float = 1.0) -> str:

@@ -22,6 +22,7 @@ from ergn_rl.evaluation.aggregate import (
 )
 from ergn_rl.evaluation.marl_eval import marl_eval_json
 from ergn_rl.evaluation.ranking import rank_methods, ranking_table
+from ergn_rl.report import find_runs
 from ergn_rl.report import main as report_main
 
 # scores on a coarse grid, so that ties happen
@@ -148,3 +149,20 @@ def test_report_ranking_writes_injects_and_rejects(tmp_path, capsys):
     with pytest.raises(SystemExit):
         report_main([str(runs), "--ranking", "--against", "recipe=default"])
     assert "--ranking and --against are two different reports" in capsys.readouterr().err
+
+
+def test_a_seed_rerun_in_a_later_folder_replaces_the_earlier_run(tmp_path, capsys):
+    """A study rerun under a newer protocol (docs/results/ablation/runs, then
+    best_recipe/runs): the later folder's run of a seed is the one reported, whichever order
+    the paths sort in."""
+    old, new = tmp_path / "z_old", tmp_path / "a_new"
+    for seed in range(3):
+        _kept_run(old / f"r{seed}", "ergn", "guide_margin", seed, [700.0] * 10)
+    _kept_run(new / "r0", "ergn", "guide_margin", 0, [900.0] * 10)
+    training, _ = find_runs([old, new])
+    runs = training["ergn [guide_margin]"]
+    assert sorted((r["seed"], r["eval"]["coverage_final_mean"]) for r in runs) == [
+        (0, 900.0), (1, 700.0), (2, 700.0)]
+    assert "replaces" in capsys.readouterr().err
+    training, _ = find_runs([new, old])  # the other order: the old folder is the later one
+    assert {r["eval"]["coverage_final_mean"] for r in training["ergn [guide_margin]"]} == {700.0}
