@@ -166,3 +166,12 @@ def test_a_seed_rerun_in_a_later_folder_replaces_the_earlier_run(tmp_path, capsy
     assert "replaces" in capsys.readouterr().err
     training, _ = find_runs([new, old])  # the other order: the old folder is the later one
     assert {r["eval"]["coverage_final_mean"] for r in training["ergn [guide_margin]"]} == {700.0}
+
+
+def test_a_method_whose_runs_had_different_test_episodes_says_so():
+    runs = {"a": [{"score": 800.0 + s, "episodes": [800.0 + s] * n} for s, n in
+                  enumerate((100, 500, 500))],
+            "b": [{"score": 700.0 + s, "episodes": [700.0 + s] * 500} for s in range(3)]}
+    rows, _ = rank_methods(runs, cells=900, reps=50)
+    assert {r["method"]: r["episodes"] for r in rows} == {"a": "100-500", "b": 500}
+    assert "| 100-500 |" in ranking_table(rows)

@@ -49,11 +49,18 @@ def rank_methods(runs: dict[str, list[dict]], cells: int, reps: int = REPS, seed
                      **{k: v * cells for k, v in e.items() if k != "runs"},
                      "seed_sd": float(np.std(values, ddof=1)),
                      "episode_set_sd": float(np.nanmean(sets)) if sets else float("nan"),
-                     "episodes": min(_n_episodes(r) for r in runs[name])})
+                     "episodes": _episode_counts(runs[name])})
     rows.sort(key=lambda r: -r["iqm"])
     order = [r["method"] for r in rows]
     pairs = [(order[i], order[j]) for i in range(len(order)) for j in range(i + 1, len(order))]
     return rows, improvement(scores, pairs, reps=reps, seed=seed) if pairs else []
+
+
+def _episode_counts(runs: list[dict]) -> int | str:
+    """The runs' number of test episodes: ``500``, or ``"100-500"`` where they differ."""
+    counts = [_n_episodes(r) for r in runs]
+    lo, hi = min(counts), max(counts)
+    return lo if lo == hi else f"{lo}-{hi}"
 
 
 def _n_episodes(run: dict) -> int:
