@@ -5,7 +5,8 @@
 # paper's scale, through the studies' queue (two runs at a time, one thread each; run again, it
 # trains only what has not finished), each picked on 100 validation episodes and measured on 500
 # test episodes (select_and_evaluate.sh's defaults), kept under docs/results/best_recipe/runs/,
-# then the ranking (scripts/ranking.sh).
+# then the table of every kept run (docs/results.md, "Every method under one recipe") and
+# the ranking (scripts/ranking.sh).
 #   bash scripts/best_recipe.sh [SWEEP_DIR]        (default multirun/best_recipe)
 #   ALGOS=dgn SEEDS=5,6,7,8,9 bash scripts/best_recipe.sh     more seeds of one method
 #   ALGOS=mappo,ippo RECIPE=no_rescue_credit bash scripts/best_recipe.sh   another recipe
@@ -29,4 +30,6 @@ for a in ${ALGOS//,/ }; do
 done > "$jobs"
 PY=$PY bash scripts/train_and_keep.sh "$jobs" "$SWEEP" "$OUT"
 rm -f "$jobs"
+# the table of every kept run (train minutes beside cells; single seeds too), then the ranking
+$PY -m ergn_rl.report "$OUT" --out docs/results/best_recipe --inject docs/results.md --name methods
 PY=$PY bash scripts/ranking.sh
