@@ -10,6 +10,7 @@
 #   bash scripts/best_recipe.sh [SWEEP_DIR]        (default multirun/best_recipe)
 #   ALGOS=dgn SEEDS=5,6,7,8,9 bash scripts/best_recipe.sh     more seeds of one method
 #   ALGOS=mappo,ippo RECIPE=no_rescue_credit bash scripts/best_recipe.sh   another recipe
+#   ALGOS=ergn RECIPE=guide_margin_long bash scripts/best_recipe.sh       the 885-cell attempt
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
@@ -17,6 +18,7 @@ SWEEP=${1:-multirun/best_recipe}
 ALGOS=${ALGOS:-dqn,dgn,ergn,ergn_lstm,qmix,vdn,mappo,ippo,mappo_ergn}
 SEEDS=${SEEDS:-0,1,2,3,4}
 RECIPE=${RECIPE:-guide_margin}
+FRAMES=${FRAMES:-}            # world-steps (default: the recipe's, 800,000 but for *_long)
 OUT=docs/results/best_recipe/runs
 jobs=$(mktemp)
 for a in ${ALGOS//,/ }; do
@@ -25,7 +27,7 @@ for a in ${ALGOS//,/ }; do
     *) algo="algo=$a" ;;
   esac
   for s in ${SEEDS//,/ }; do
-    echo "q_${a}_${RECIPE}_s$s $algo recipe=$RECIPE seed=$s loop.total_frames=800000"
+    echo "q_${a}_${RECIPE}_s$s $algo recipe=$RECIPE seed=$s${FRAMES:+ loop.total_frames=$FRAMES}"
   done
 done > "$jobs"
 PY=$PY bash scripts/train_and_keep.sh "$jobs" "$SWEEP" "$OUT"

@@ -29,6 +29,7 @@ ABLATIONS = {  # recipe -> the fields it changes from recipe=default
     "no_sensors": {"env.frontier_sensors": False},
     "no_near_offsets": {"env.near_offsets": False},
     "guide_margin": {"td.margin_coef": 1.0},
+    "guide_margin_long": {"td.margin_coef": 1.0, "loop.total_frames": 2_400_000},
     "guide_margin_faults": {"td.margin_coef": 1.0, "env.fault_rate": [0.0, 0.02],
                             "env.link_drop": [0.0, 0.5]},
     "paper_obs": {"env.frontier_sensors": False, "env.near_offsets": False,
