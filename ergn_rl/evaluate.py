@@ -20,7 +20,6 @@ from __future__ import annotations
 import contextlib
 
 import hydra
-import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
@@ -31,54 +30,9 @@ from ergn_rl.config.cli import (
     user_errors_in_one_line,
 )
 from ergn_rl.config.compose import conf_dir
-from ergn_rl.config.schema import EVAL_FIELDS, check_fields, check_scenario, resolve_device
-from ergn_rl.envs import make_env, scenario_fields
-from ergn_rl.evaluation import EvalResult, rollout
-from ergn_rl.evaluation.outputs import format_table, save_eval_outputs
-from ergn_rl.policies import load_checkpoint, load_policy, make_scripted_policy
-from ergn_rl.policies.checkpoint import config_of
-from ergn_rl.policies.loader import check_observation_fits
-from ergn_rl.policies.noise import with_action_noise
-from ergn_rl.policies.scripted import SCRIPTED
-
-
-def env_overrides(cfg: DictConfig, overrides: list[str]) -> dict:
-    """The scenario fields this command line sets explicitly (``env.uavs=20``)."""
-    fields = {o.split("=", 1)[0].lstrip("+~")[4:] for o in overrides
-              if o.lstrip("+~").startswith("env.")}
-    return {k: v for k, v in scenario_fields(cfg.env).items() if k in fields}
-
-
-def check_scripted(cfg: DictConfig) -> None:
-    """Without a checkpoint: a scripted ``algo=`` and a valid scenario."""
-    if cfg.get("algo") is None or cfg.algo.name not in SCRIPTED:
-        raise ValueError("invalid config: give checkpoint=PATH, or algo="
-                         + " | algo=".join(SCRIPTED) + " for a scripted baseline")
-    check_scenario(cfg.env)
-
-
-def policy_and_env(cfg: DictConfig, overrides: list[str], device) -> tuple:
-    """``(policy, env, label)`` for ``checkpoint=`` (with this command's ``env.*`` overrides)
-    or a scripted ``algo=``."""
-    if cfg.checkpoint:
-        policy, env = load_policy(cfg.checkpoint, [cfg.episodes], int(cfg.seed), device,
-                                  **env_overrides(cfg, overrides))
-        return policy, env, None
-    check_scripted(cfg)
-    env = make_env(scenario_fields(cfg.env), int(cfg.episodes), device, int(cfg.seed))
-    return make_scripted_policy(cfg.algo.name, env.base_env), env, cfg.algo.name
-
-
-def check_command(cfg: DictConfig, overrides: list[str]) -> None:
-    """An evaluation's checks before Hydra writes: its fields, and the scenario its policy will
-    run on (the checkpoint's, with this command's ``env.*``)."""
-    check_fields(cfg, EVAL_FIELDS)
-    resolve_device(cfg.device)
-    if cfg.checkpoint:
-        trained = scenario_fields(config_of(load_checkpoint(cfg.checkpoint)).env)
-        check_observation_fits(trained, {**trained, **env_overrides(cfg, overrides)})
-    else:
-        check_scripted(cfg)
+from ergn_rl.config.schema import EVAL_FIELDS, check_fields
+from ergn_rl.evaluation.command import check_command, run_evaluation
+from ergn_rl.evaluation.outputs import format_table
 
 
 def check_before_hydra(argv: list[str]) -> contextlib.AbstractContextManager:
@@ -92,21 +46,12 @@ def check_before_hydra(argv: list[str]) -> contextlib.AbstractContextManager:
 @user_errors_in_one_line
 def main(cfg: DictConfig) -> float:
     check_fields(cfg, EVAL_FIELDS)
-    device = resolve_device(cfg.device)
     hc = HydraConfig.get()
-    policy, env, label = policy_and_env(cfg, list(hc.overrides.task), device)
-    torch.manual_seed(int(cfg.seed))
-    epsilon = float(cfg.get("act_epsilon", 0.0))
-    traj, frames = rollout(with_action_noise(policy, epsilon, int(cfg.seed)), env,
-                           gif_world=0 if cfg.gif else None, gif_every=int(cfg.gif_every))
-    result = EvalResult.from_trajectory(traj, env.base_env.size ** 2, frames)
     out_dir = cfg.out_dir or hc.runtime.output_dir
-    label = label or policy.module[0].variant  # the value net's variant
-    label = cfg.label or (f"{label} [eps {epsilon:g}]" if epsilon else label)
-    summary = save_eval_outputs(result, out_dir, label=label, act_epsilon=epsilon)
-    base = env.base_env
+    summary, env = run_evaluation(cfg, list(hc.overrides.task), out_dir)
+    base, epsilon = env.base_env, summary["act_epsilon"]
     kind = f"act_epsilon={epsilon:g}" if epsilon else "greedy"
-    print(format_table(summary, title=f"{label}: {cfg.episodes} {kind} episodes, "
+    print(format_table(summary, title=f"{summary['label']}: {cfg.episodes} {kind} episodes, "
                        f"L={base.size} N={base.n_agents} -> {out_dir}"))
     return float(summary["coverage_final_mean"])
 

@@ -6,12 +6,13 @@
 # the tables and figures (python -m ergn_rl.evaluation.robustness), injected into docs/results.md.
 #   bash scripts/robustness.sh
 # Resumable: an evaluation whose summary.json exists is skipped (only summary.json is kept, under
-# OUT/evals/METHOD/RUN/CONDITION/). Two evaluations at a time, one thread each. Overrides:
+# OUT/evals/METHOD/RUN/CONDITION/). Two processes, one thread each, share the evaluations, each
+# running its share in turn (--run: one start-up per share). Overrides:
 #   POLICIES="glob ..."   the learned policies (default: the two sets above; "" for none; add
 #                         the recipe=guide_margin_faults runs here once they are kept)
 #   SCRIPTED="random local_frontier frontier"   the scripted baselines ("" for none)
 #   FAULT_RATES="0 0.005 0.01 0.02" LINK_DROPS="0 0.25 0.5" LOSS_PROBS="0 0.5"   the grid
-#   EPISODES=100 SEED=12345   test episodes and evaluation seed;  JOBS=2   parallel evaluations
+#   EPISODES=100 SEED=12345   test episodes and evaluation seed;  JOBS=2   parallel processes
 #   EXTRA="env=small"     more ergn_rl.evaluate overrides for every evaluation (a scripted
 #                         baseline's scenario; a checkpoint keeps its own but for env.* fields)
 #   OUT=docs/results/robustness   INJECT=docs/results.md ("" : write the report only)
@@ -28,30 +29,26 @@ OUT=${OUT:-docs/results/robustness}
 INJECT=${INJECT-docs/results.md}
 export PY EPISODES=${EPISODES:-100} SEED=${SEED:-12345} EXTRA=${EXTRA:-}
 
-# one evaluation: LINE = OUT_DIR then ergn_rl.evaluate arguments; written to a scratch folder
-# and only its summary.json kept, so a folder with a summary.json is a finished evaluation
-evaluate_one() {
-  local dst=$1; shift
-  [ -f "$dst/summary.json" ] && return 0
-  local tmp; tmp=$(mktemp -d)
-  # shellcheck disable=SC2086
-  OMP_NUM_THREADS=1 $PY -m ergn_rl.evaluate "$@" episodes="$EPISODES" seed="$SEED" gif=false \
-    out_dir="$tmp" hydra.run.dir="$tmp" $EXTRA > "$tmp/stdout.txt" 2>&1 \
-    || { cat "$tmp/stdout.txt" >&2; rm -rf "$tmp"; return 1; }
-  mkdir -p "$dst" && cp "$tmp/summary.json" "$dst/summary.json" && rm -rf "$tmp"
-  echo "done $dst"
-}
-export -f evaluate_one
-
 if [ -z "${SKIP_EVAL:-}" ]; then
   args=()
   for p in "${policies[@]}"; do args+=(--policy "$p"); done
+  work=$(mktemp -d)
+  trap 'rm -rf "$work"' EXIT
   $PY -m ergn_rl.evaluation.robustness "$OUT" --plan "${args[@]}" --scripted "$SCRIPTED" \
     --fault-rates "${FAULT_RATES:-0 0.005 0.01 0.02}" --link-drops "${LINK_DROPS:-0 0.25 0.5}" \
-    --loss-probs "${LOSS_PROBS:-0 0.5}" > "${TMPDIR:-/tmp}/robustness_plan.$$"
-  echo "$(wc -l < "${TMPDIR:-/tmp}/robustness_plan.$$") evaluations to run"
-  xargs -r -P "${JOBS:-2}" -L 1 bash -c 'evaluate_one "$@"' _ < "${TMPDIR:-/tmp}/robustness_plan.$$"
-  rm -f "${TMPDIR:-/tmp}/robustness_plan.$$"
+    --loss-probs "${LOSS_PROBS:-0 0.5}" \
+    | sed "s|\$| episodes=$EPISODES seed=$SEED gif=false $EXTRA|" > "$work/plan"
+  echo "$(wc -l < "$work/plan") evaluations to run"
+  # JOBS processes, one thread each, each evaluating its share of the plan in turn (one Python
+  # start-up per share instead of one per evaluation; a finished one keeps its summary.json)
+  jobs=${JOBS:-2}; pids=()
+  for k in $(seq 0 $((jobs - 1))); do
+    awk -v k="$k" -v n="$jobs" 'NR % n == k' "$work/plan" > "$work/share$k"
+    [ -s "$work/share$k" ] || continue
+    OMP_NUM_THREADS=1 $PY -m ergn_rl.evaluation.robustness "$OUT" --run "$work/share$k" &
+    pids+=($!)
+  done
+  for pid in "${pids[@]}"; do wait "$pid"; done
 fi
 inject=()
 [ -n "$INJECT" ] && inject=(--inject "$INJECT")

@@ -33,6 +33,7 @@ from ergn_rl.config.cli import compose_command, hydra_errors_in_one_line, run_en
 from ergn_rl.config.schema import EVAL_FIELDS, FIELDS
 from ergn_rl.envs import validate_config as validate_scenario
 from ergn_rl.envs.factory import scenario_fields
+from ergn_rl.evaluation.command import check_command
 from tests.conftest import ROOT, run_cli
 
 #: override texts tried on every field: wrong types, then numbers around the usual bounds
@@ -112,7 +113,7 @@ def _error(entry: str, args: tuple, override: str) -> str | None:
         if entry == "train":
             train.check_command(cfg)
         else:
-            evaluate.check_command(cfg, [*args, override])
+            check_command(cfg, [*args, override])
     except ValueError as err:
         return str(err)
     return None

@@ -14,6 +14,7 @@ import pytest
 
 from ergn_rl.evaluation import robustness as rb
 from ergn_rl.evaluation.stats import mean_ci, t_critical
+from tests.conftest import TINY, run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE, FAULT, LINK = "f0_l0_q0", "f0.02_l0_q0", "f0_l0.5_q0"
@@ -147,3 +148,33 @@ def test_script_end_to_end_tiny(tmp_path):
     assert (tmp_path / "rob/heatmap.png").exists() and (tmp_path / "rob/lines.png").exists()
     conds = rb.grid({"fault_rate": (0, 0.02), "link_drop": (0,), "loss_prob": (0,)})
     assert rb.plan(tmp_path / "rob", [], ["random"], conds) == []  # a rerun skips both
+
+
+def test_evaluations_in_one_process_write_the_commands_bytes(tmp_path):
+    """``--run``: several evaluations in one process (an ERGN-LSTM checkpoint on two fault
+    conditions, then a scripted baseline) write the same summary.json bytes as one
+    ``python -m ergn_rl.evaluate`` per evaluation, whatever ran before them in the process."""
+    run = tmp_path / "run"
+    tiny = [o for o in TINY if not o.startswith(("loop.total_frames", "eval.episodes",
+                                                  "loop.checkpoint_every"))]
+    run_cli("ergn_rl.train", ["algo=ergn_lstm", *tiny, "loop.total_frames=800",
+                              "loop.checkpoint_every=0", "eval.episodes=0",
+                              f"hydra.run.dir={run}"])
+    common = ["episodes=3", "seed=5", "gif=false"]
+    sources = {"fault": [f"checkpoint={run}", "env.fault_rate=0.05", "env.loss_prob=0.5"],
+               "links": [f"checkpoint={run}", "env.link_drop=0.5"],
+               "scripted": ["algo=local_frontier", "env=small", "env.link_drop=0.5"]}
+    plan = tmp_path / "plan"
+    plan.write_text("".join(" ".join([str(tmp_path / "one" / k), *a, *common]) + "\n"
+                            for k, a in sources.items()))
+    proc = run_cli("ergn_rl.evaluation.robustness", [str(tmp_path), "--run", str(plan)])
+    assert proc.stdout.count("done ") == 3
+    for name in ("links", "scripted"):  # the second and third of the process
+        cli = tmp_path / "cli" / name
+        run_cli("ergn_rl.evaluate", [*sources[name], *common, f"out_dir={cli}",
+                                     f"hydra.run.dir={cli}"])
+        kept = tmp_path / "one" / name
+        assert sorted(p.name for p in kept.iterdir()) == ["summary.json"]
+        assert (kept / "summary.json").read_bytes() == (cli / "summary.json").read_bytes()
+    again = run_cli("ergn_rl.evaluation.robustness", [str(tmp_path), "--run", str(plan)])
+    assert "done" not in again.stdout  # every folder has its summary: nothing runs
