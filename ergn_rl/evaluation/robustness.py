@@ -50,8 +50,9 @@ METRICS = (("coverage_final", "cells @ 200"), ("repaired", "repaired"), ("lost",
            ("breakdowns", "breakdowns"), ("healthy_100", "healthy @ 100"))
 #: a metric that is absent, and 0, while its process is off
 OFF_IS_ZERO = {"breakdowns": "fault_rate", "lost": "loss_prob"}
-ORDER = ("random", "dqn", "dgn", "ergn", "ergn_lstm", "ergn_lstm-guide_margin",
-         "ergn_lstm-guide_margin_faults", "local_frontier", "frontier")
+ORDER = ("random", "dqn", "dgn", "ergn", "ergn_lstm", "dqn-guide_margin", "dgn-guide_margin",
+         "ergn-guide_margin", "ergn_lstm-guide_margin", "ergn_lstm-guide_margin_faults",
+         "local_frontier", "frontier")
 NAN = float("nan")
 
 
