@@ -11,8 +11,9 @@ defaults:
   - collector: sync        # sync | multi_sync | ray
   - speed: exact           # exact (bit for bit) | fast (fused Adam, plain kernels; see docs/benchmarks.md)
   - _self_
-  - recipe: default        # the training recipe: observation, exploration, TD target, reward
-                           # (conf/recipe/: default | paper | no_* ablations; see docs/training.md)
+  - recipe: guide_margin   # the training recipe: observation, exploration, TD target, reward
+                           # (conf/recipe/: guide_margin, the best for every DQN variant | base |
+                           # paper | no_* ablations of base | ...; see docs/training.md)
 
 seed: 0                    # seeds torch, the environments and the exploration noise
 device: auto               # cpu | cuda | cuda:K | auto (cuda when available)

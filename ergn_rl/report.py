@@ -2,7 +2,7 @@
 
     python -m ergn_rl.report multirun/2026-12-12_16-00-00 [--out docs/results]
     python -m ergn_rl.report docs/results/runs docs/results/ablation/runs \
-        --against recipe=default --name attribution --out docs/results/ablation
+        --against recipe=base --name attribution --out docs/results/ablation
 
 With ``--ranking`` it ranks every method with two or more evaluated runs by the IQM of its
 cells over runs, with stratified-bootstrap intervals and the probability of improvement between
@@ -34,6 +34,7 @@ from pathlib import Path
 
 import yaml
 
+from ergn_rl.config.recipes import recipe_of
 from ergn_rl.evaluation.aggregate import REPS
 from ergn_rl.evaluation.compare import compare_groups, comparison_table, parse_against, split_label
 from ergn_rl.evaluation.marl_eval import marl_eval_json
@@ -58,6 +59,13 @@ COLUMNS = (("coverage_final", "cells @ last step"), ("coverage_100", "cells @ 10
            ("repaired", "repaired"), ("faults", "faults"), ("healthy_100", "healthy @ 100"),
            ("episode_return", "return / UAV"))
 NAN = float("nan")
+
+
+def order_key(label: str) -> tuple:
+    """Rows in :data:`ORDER` of their variant (``dgn [base]`` beside ``dgn [guide_margin]``),
+    then by label; generalisation rows (``ergn_lstm@uavs20``) and unknown ones last."""
+    algo = split_label(label)[0]
+    return (ORDER.index(algo) if algo in ORDER else 99, label)
 
 
 def find_runs(root: Path | list[Path]) -> tuple[dict, dict]:
@@ -135,12 +143,13 @@ def _cell(evals: list[dict], key: str, scale: float = 1.0) -> str:
 
 
 def _variant_label(cfg: dict, act_epsilon: float = 0.0) -> str:
-    """``dgn`` for ``recipe=default`` (and runs older than recipes), ``dgn [paper]`` else;
-    a PPO or QMIX run on a non-MLP body is named for both (``mappo_ergn``); a run evaluated
-    with ``act_epsilon`` names it too (``dgn [guide_margin, eps 0.01]``, ``dgn [eps 0.01]``)."""
-    recipe = cfg.get("recipe_name")
+    """``dgn [guide_margin]``: the variant and its recipe by today's name (``dgn [base]`` for a
+    run that recorded ``default``; ``dgn`` for a run older than recipes); a PPO or QMIX run on a
+    non-MLP body is named for both (``mappo_ergn``); a run evaluated with ``act_epsilon`` names
+    it too (``dgn [guide_margin, eps 0.01]``)."""
+    recipe = recipe_of(cfg.get("recipe_name"))
     name = policy_label(cfg["algo"])
-    tags = [] if recipe in (None, "default", "unnamed") else [recipe]
+    tags = [] if recipe is None else [recipe]
     tags += [f"eps {act_epsilon:g}"] if act_epsilon else []
     return f"{name} [{', '.join(tags)}]" if tags else name
 
@@ -153,7 +162,7 @@ def build_table(training: dict, eval_only: dict) -> tuple[str, list[dict]]:
     rows = []
     groups = {**{k: ("train", v) for k, v in training.items()},
               **{k: ("eval", v) for k, v in eval_only.items() if k not in training}}
-    for name in sorted(groups, key=lambda k: (ORDER.index(k) if k in ORDER else 99, k)):
+    for name in sorted(groups, key=order_key):
         kind, runs = groups[name]
         evals = [r["eval"] for r in runs if r.get("eval")]
         cells = [_cell(evals, key) for key, _ in COLUMNS]
@@ -162,7 +171,7 @@ def build_table(training: dict, eval_only: dict) -> tuple[str, list[dict]]:
         seconds = [r["train"]["train_seconds"] / 60 for r in runs
                    if r.get("train", {}).get("train_seconds")]
         minutes = _cell([{"t_mean": m} for m in seconds], "t") if kind == "train" else "-"
-        paper = PAPER.get(name, ("-", "-", "-"))
+        paper = PAPER.get(split_label(name)[0], ("-", "-", "-"))
         n = len(evals) if kind == "train" else "eval"
         lines.append("| " + " | ".join([name, str(n), *cells, *full, minutes, *paper]) + " |")
         rows.append({"variant": name, "runs": len(evals),
@@ -178,7 +187,7 @@ def build_seed_table(training: dict, names: list[str] | None = None) -> str:
     last checkpoint's cells beside it when ``evaluation_final/`` exists; one row per group of
     ``names`` in that order (default: every group, in the main table's order)."""
     if names is None:
-        names = sorted(training, key=lambda k: ORDER.index(k) if k in ORDER else 99)
+        names = sorted(training, key=order_key)
     runs = {k: sorted((r for r in training[k] if r.get("eval")), key=lambda r: r["seed"])
             for k in names}
     seeds = sorted({r["seed"] for v in runs.values() for r in v})
@@ -274,7 +283,7 @@ def make_report(root: Path | list[Path], out: Path) -> tuple[Path, dict[str, str
     out.mkdir(parents=True, exist_ok=True)
     table, rows = build_table(training, eval_only)
     metrics = {k: [r["metrics"] for r in training[k]]
-               for k in sorted(training, key=lambda k: ORDER.index(k) if k in ORDER else 99)}
+               for k in sorted(training, key=order_key)}
     figures = []
     if metrics:
         figures.append(plot_training_curves(metrics, "episode_return", out / "training_return.png",
@@ -297,7 +306,7 @@ def make_report(root: Path | list[Path], out: Path) -> tuple[Path, dict[str, str
     # the figures compare policies on the training scenario; "variant@change" rows
     # (generalisation evaluations) stay in the table only
     order = sorted((k for k in curves if "@" not in k),
-                   key=lambda k: ORDER.index(k) if k in ORDER else 99)
+                   key=order_key)
     if curves:
         figures.append(plot_coverage_curves({k: curves[k] for k in order},
                                             out / "coverage_per_step.png",

@@ -133,7 +133,7 @@ def test_report_names_the_noise():
     cfg = {"algo": {"name": "dgn"}, "recipe_name": "guide_margin"}
     assert _variant_label(cfg) == "dgn [guide_margin]"
     assert _variant_label(cfg, 0.01) == "dgn [guide_margin, eps 0.01]"
-    assert _variant_label({**cfg, "recipe_name": "default"}, 0.02) == "dgn [eps 0.02]"
+    assert _variant_label({**cfg, "recipe_name": "default"}, 0.02) == "dgn [base, eps 0.02]"
 
 
 @pytest.mark.slow

@@ -54,7 +54,7 @@ def _experiment(tmp_path, algo: str, *extra: str) -> Experiment:
 
 @pytest.mark.parametrize("algo", ["qmix", "vdn"])
 def test_value_decomposition_loss_is_the_hand_worked_team_td_error(algo, tmp_path):
-    exp = _experiment(tmp_path, algo)  # recipe=default: three-step returns
+    exp = _experiment(tmp_path, algo)  # recipe=guide_margin: three-step returns
     torch.manual_seed(0)
     sample = exp.buffer.sample()
     loss = exp.loss_module(sample.clone())["loss"]
@@ -82,8 +82,8 @@ def test_value_decomposition_loss_is_the_hand_worked_team_td_error(algo, tmp_pat
 
 def test_value_decomposition_under_guide_margin_is_the_recipe_without_its_margin(tmp_path):
     """QMixerLoss has no large-margin term: recipe=guide_margin trains QMIX exactly as
-    recipe=default (the same observation, exploration and reward; no guide actions stored)."""
-    runs = [_experiment(tmp_path / r, "qmix", f"recipe={r}") for r in ("default", "guide_margin")]
+    recipe=base (the same observation, exploration and reward; no guide actions stored)."""
+    runs = [_experiment(tmp_path / r, "qmix", f"recipe={r}") for r in ("base", "guide_margin")]
     assert [exp.cfg.td.margin_coef for exp in runs] == [0.0, 1.0]
     batches = []
     for exp in runs:

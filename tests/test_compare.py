@@ -52,19 +52,19 @@ def test_welch_is_antisymmetric(a, b):
 
 def test_labels_and_against_parse():
     assert split_label("dgn [no_guide]") == ("dgn", "no_guide")
-    assert split_label("ergn_lstm") == ("ergn_lstm", "default")
+    assert split_label("ergn_lstm") == ("ergn_lstm", "unnamed")  # older than recipes
     assert parse_against("algo=dgn") == ("algo", "dgn")
     with pytest.raises(ValueError, match="recipe=NAME or algo=NAME"):
         parse_against("seed=1")
 
 
 def test_rows_sit_beside_their_variants_reference():
-    groups = {"dgn": _evals(700, 720, 740), "dgn [no_guide]": _evals(500, 520, 540),
-              "dgn [one_step]": _evals(690, 730, 740), "dqn": _evals(600, 610),
+    groups = {"dgn [base]": _evals(700, 720, 740), "dgn [no_guide]": _evals(500, 520, 540),
+              "dgn [one_step]": _evals(690, 730, 740), "dqn [base]": _evals(600, 610),
               "ergn [paper]": _evals(300, 310)}  # no ergn reference: dropped
-    rows = compare_groups(groups, "recipe=default", order=("one_step",))
+    rows = compare_groups(groups, "recipe=base", order=("one_step",))
     assert [(r["algo"], r["recipe"]) for r in rows] == [
-        ("dgn", "default"), ("dgn", "one_step"), ("dgn", "no_guide")]  # dqn: reference only
+        ("dgn", "base"), ("dgn", "one_step"), ("dgn", "no_guide")]  # dqn: reference only
     no_guide = rows[2]
     assert no_guide["coverage_final_diff"] == pytest.approx(-200.0)
     assert no_guide["coverage_final_diff_ci95"] == pytest.approx(
@@ -77,10 +77,10 @@ def test_rows_sit_beside_their_variants_reference():
 
 def test_rows_sit_beside_their_recipes_reference_variant():
     groups = {"dgn [paper_obs]": _evals(500, 520), "ergn [paper_obs]": _evals(560, 600),
-              "dgn": _evals(700, 720), "ergn": _evals(710, 730)}
-    rows = compare_groups(groups, "algo=dgn", order=("default", "paper_obs"))
+              "dgn [base]": _evals(700, 720), "ergn [base]": _evals(710, 730)}
+    rows = compare_groups(groups, "algo=dgn", order=("base", "paper_obs"))
     assert [(r["algo"], r["recipe"], r["is_reference"]) for r in rows] == [
-        ("dgn", "default", True), ("ergn", "default", False),
+        ("dgn", "base", True), ("ergn", "base", False),
         ("dgn", "paper_obs", True), ("ergn", "paper_obs", False)]
     assert rows[3]["coverage_final_diff"] == pytest.approx(70.0)
 
@@ -113,6 +113,7 @@ def test_report_injects_at_its_named_markers(tmp_path):
 
 
 def test_report_against_writes_injects_and_rejects(tmp_path, capsys):
+    """Runs that recorded ``default`` (the base recipe's name before the rename) are ``base``."""
     main, study = tmp_path / "runs", tmp_path / "ablation" / "runs"
     for seed, cells in enumerate((700.0, 720.0, 740.0)):
         _kept_run(main / f"{seed}_dgn", "dgn", "default", seed, cells)
@@ -122,13 +123,14 @@ def test_report_against_writes_injects_and_rejects(tmp_path, capsys):
     page = tmp_path / "page.md"
     page.write_text("intro\n<!-- attribution:start -->\nold\n<!-- attribution:end -->\n"
                     "<!-- attribution_seeds:start -->\nold\n<!-- attribution_seeds:end -->\n")
-    report_main([str(main), str(study), "--against", "recipe=default", "--name", "attribution",
+    report_main([str(main), str(study), "--against", "recipe=base", "--name", "attribution",
                  "--out", str(tmp_path / "out"), "--inject", str(page), "--only", "dgn"])
     text = page.read_text()
-    assert "| dqn |" not in text
+    assert "| dqn " not in text
     assert "old" not in text and "| dgn | no_guide | 3 | 520.0 ± 49.7 | **-200.0 ± " in text
     assert "| variant | seed 0 | seed 1 | seed 2 |" in text   # the per-seed table, same rows
-    assert "| dgn | 700 / 70.0 | 720 / 70.0 | 740 / 70.0 |\n| dgn [no_guide] | 500 / 70.0 |" in text
+    assert ("| dgn [base] | 700 / 70.0 | 720 / 70.0 | 740 / 70.0 |\n| dgn [no_guide] | 500 / 70.0 |"
+            in text)
     assert (tmp_path / "out" / "attribution.csv").read_text().startswith("algo,recipe,seeds")
     assert (tmp_path / "out" / "attribution.png").stat().st_size > 0
     with pytest.raises(SystemExit):
@@ -136,5 +138,5 @@ def test_report_against_writes_injects_and_rejects(tmp_path, capsys):
     assert "--against must be recipe=NAME or algo=NAME" in capsys.readouterr().err
     (tmp_path / "empty").mkdir()
     with pytest.raises(SystemExit):
-        report_main([str(tmp_path / "empty"), "--against", "recipe=default"])
-    assert "no evaluated runs with a recipe=default reference" in capsys.readouterr().err
+        report_main([str(tmp_path / "empty"), "--against", "recipe=base"])
+    assert "no evaluated runs with a recipe=base reference" in capsys.readouterr().err

@@ -13,12 +13,13 @@ from omegaconf import OmegaConf
 
 from ergn_rl.config import compose_config, conf_dir, validate_config
 from ergn_rl.config.compose import group_options
+from ergn_rl.config.recipes import DEFAULT_RECIPE
 from ergn_rl.config.schema import FIELDS
 from ergn_rl.envs.config import validate_config as validate_scenario
 from tests.conftest import ROOT, run_cli
 
 RECIPES = group_options("recipe")
-ABLATIONS = {  # recipe -> the fields it changes from recipe=default
+ABLATIONS = {  # recipe -> the fields it changes from recipe=base
     "no_guide": {"explore.guide": "random"},
     "no_rescuer_bonus": {"reward.rescuer_bonus": 0.0},
     "no_stranded_bonus": {"reward.stranded_bonus": 0.0},
@@ -57,13 +58,13 @@ def test_every_recipe_resolves_and_validates(recipe, algo):
 
 @pytest.mark.parametrize("recipe", sorted(ABLATIONS))
 def test_each_ablation_changes_exactly_its_component(recipe):
-    default, ablated = (_flat(compose_config([f"recipe={r}"])) for r in ("default", recipe))
+    default, ablated = (_flat(compose_config([f"recipe={r}"])) for r in ("base", recipe))
     changed = {k: v for k, v in ablated.items() if default[k] != v and k != "recipe_name"}
     assert changed == ABLATIONS[recipe]
 
 
 def test_every_ablation_recipe_is_listed():
-    assert set(RECIPES) == set(ABLATIONS) | {"default", "paper"}
+    assert set(RECIPES) == set(ABLATIONS) | {"base", "paper"}
 
 
 def test_the_paper_recipe_is_the_published_method():
@@ -74,9 +75,14 @@ def test_the_paper_recipe_is_the_published_method():
     assert not cfg.env.frontier_sensors and not cfg.env.near_offsets and cfg.env.beacon_radius == 0
 
 
-def test_the_plain_command_uses_the_default_recipe():
+def test_the_plain_command_trains_the_best_recipe():
+    """``python -m ergn_rl.train algo=ergn_lstm env.uavs=10`` trains recipe=guide_margin: the
+    base recipe with the margin term toward the guide's actions."""
     cfg = compose_config(["algo=ergn_lstm", "env.uavs=10"])
-    assert cfg.recipe_name == "default" and cfg.reward.stranded_bonus == 30.0
+    assert cfg.recipe_name == DEFAULT_RECIPE == "guide_margin"
+    assert _flat(cfg) == _flat(compose_config(["algo=ergn_lstm", "env.uavs=10",
+                                               "recipe=guide_margin"]))
+    assert cfg.td.margin_coef == 1.0 and cfg.reward.stranded_bonus == 30.0
 
 
 def test_every_field_has_exactly_one_rule():

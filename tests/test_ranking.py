@@ -138,16 +138,16 @@ def test_report_ranking_writes_injects_and_rejects(tmp_path, capsys):
     text = page.read_text()
     assert "PLACEHOLDER" not in text
     assert "| 1 | ergn [guide_margin] | 3 | 801.0 [800.0, 802.0] |" in text
-    assert "| ergn [guide_margin] | dgn | **1.00 [1.00, 1.00]** | yes |" in text
+    assert "| ergn [guide_margin] | dgn [base] | **1.00 [1.00, 1.00]** | yes |" in text
     assert "frontier 884.5" in text
     marl = json.loads((out / "marl_eval.json").read_text())
-    assert sorted(marl["uav_exploration"]["L30_N10"]) == ["dgn", "ergn [guide_margin]"]
-    assert len(marl["uav_exploration"]["L30_N10"]["dgn"]["run_1"]["absolute_metrics"]
+    assert sorted(marl["uav_exploration"]["L30_N10"]) == ["dgn [base]", "ergn [guide_margin]"]
+    assert len(marl["uav_exploration"]["L30_N10"]["dgn [base]"]["run_1"]["absolute_metrics"]
                ["coverage"]) == 200
     for name in ("ranking.png", "ranking_improvement.png", "ranking.csv", "ranking.md"):
         assert (out / name).stat().st_size > 0
     with pytest.raises(SystemExit):
-        report_main([str(runs), "--ranking", "--against", "recipe=default"])
+        report_main([str(runs), "--ranking", "--against", "recipe=base"])
     assert "--ranking and --against are two different reports" in capsys.readouterr().err
 
 

@@ -1,7 +1,7 @@
 # @package _global_
-# Ablation: recipe=default with no nearest-healthy / nearest-faulty beacons in the observation.
+# Ablation: recipe=base with no nearest-healthy / nearest-faulty beacons in the observation.
 defaults:
-  - default
+  - base
   - _self_
 
 recipe_name: no_beacons    # recorded in config.yaml and sweep folder names

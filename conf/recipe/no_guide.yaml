@@ -1,7 +1,7 @@
 # @package _global_
-# Ablation: recipe=default with uniform exploratory actions instead of the frontier guide.
+# Ablation: recipe=base with uniform exploratory actions instead of the frontier guide.
 defaults:
-  - default
+  - base
   - _self_
 
 recipe_name: no_guide      # recorded in config.yaml and sweep folder names

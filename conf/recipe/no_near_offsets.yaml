@@ -1,7 +1,7 @@
 # @package _global_
-# Ablation: recipe=default with neighbours by direction only, no exact offsets within one cell.
+# Ablation: recipe=base with neighbours by direction only, no exact offsets within one cell.
 defaults:
-  - default
+  - base
   - _self_
 
 recipe_name: no_near_offsets  # recorded in config.yaml and sweep folder names

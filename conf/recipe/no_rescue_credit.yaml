@@ -1,7 +1,7 @@
 # @package _global_
-# Ablation: recipe=default with neither rescue bonus (in case they only matter together).
+# Ablation: recipe=base with neither rescue bonus (in case they only matter together).
 defaults:
-  - default
+  - base
   - _self_
 
 recipe_name: no_rescue_credit  # recorded in config.yaml and sweep folder names

@@ -1,7 +1,7 @@
 # @package _global_
-# Ablation: recipe=default with no bonus to the rescuer per repaired UAV (the stranded bonus stays).
+# Ablation: recipe=base with no bonus to the rescuer per repaired UAV (the stranded bonus stays).
 defaults:
-  - default
+  - base
   - _self_
 
 recipe_name: no_rescuer_bonus  # recorded in config.yaml and sweep folder names

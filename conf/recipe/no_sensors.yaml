@@ -1,7 +1,7 @@
 # @package _global_
-# Ablation: recipe=default with no frontier (unexplored-fraction) sensors in the observation.
+# Ablation: recipe=base with no frontier (unexplored-fraction) sensors in the observation.
 defaults:
-  - default
+  - base
   - _self_
 
 recipe_name: no_sensors    # recorded in config.yaml and sweep folder names

@@ -1,7 +1,7 @@
 # @package _global_
-# Ablation: recipe=default with no extra bonus for reaching a UAV that was already faulty.
+# Ablation: recipe=base with no extra bonus for reaching a UAV that was already faulty.
 defaults:
-  - default
+  - base
   - _self_
 
 recipe_name: no_stranded_bonus  # recorded in config.yaml and sweep folder names

@@ -1,7 +1,7 @@
 # @package _global_
-# Ablation: recipe=default with each UAV's own reward, no swarm-mean share.
+# Ablation: recipe=base with each UAV's own reward, no swarm-mean share.
 defaults:
-  - default
+  - base
   - _self_
 
 recipe_name: no_team_reward  # recorded in config.yaml and sweep folder names

@@ -1,7 +1,7 @@
 # @package _global_
-# Ablation: recipe=default with one-step TD targets instead of three-step returns.
+# Ablation: recipe=base with one-step TD targets instead of three-step returns.
 defaults:
-  - default
+  - base
   - _self_
 
 recipe_name: one_step      # recorded in config.yaml and sweep folder names

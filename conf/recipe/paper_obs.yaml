@@ -1,7 +1,7 @@
 # @package _global_
-# Ablation: recipe=default with the paper's observation (no sensors, beacons or exact offsets), today's training otherwise.
+# Ablation: recipe=base with the paper's observation (no sensors, beacons or exact offsets), today's training otherwise.
 defaults:
-  - default
+  - base
   - _self_
 
 recipe_name: paper_obs     # recorded in config.yaml and sweep folder names

@@ -361,7 +361,7 @@ def validate_config(cfg: DictConfig) -> None:
                if OmegaConf.select(cfg, name, default="<absent>") == "<absent>"
                and name.split(".")[0] not in ("collector", "logger", "resume", "overwrite")]
     check(not missing, missing[0] if missing else "", None,
-          "a value (is a recipe selected? e.g. recipe=default)")
+          "a value (is a recipe selected? e.g. recipe=guide_margin)")
     resolve_device(cfg.device)
     for rule in CROSS_CHECKS:
         rule(cfg)

@@ -1,17 +1,17 @@
 """Comparison tables: every row against a reference row that shares its variant or its recipe.
 
-A *group* is a report label, ``"dgn"`` (``recipe=default``) or ``"dgn [no_guide]"``, with the
-evaluation summaries of its seeds. ``against="recipe=default"`` compares each group with the
-same variant's ``recipe=default`` group (the attribution table); ``against="algo=dgn"`` with the
+A *group* is a report label, ``"dgn [base]"`` or ``"dgn [no_guide]"``, with the evaluation
+summaries of its seeds. ``against="recipe=base"`` compares each group with the same variant's
+``recipe=base`` group (the attribution table); ``against="algo=dgn"`` with the
 same recipe's ``dgn`` group (does the rescue mask help under this recipe?).
 
 Each cell is the mean of the per-seed means ± the Student-t 95 % CI across seeds; each
 difference is Welch's, so the two rows may have different numbers of seeds.
 
 Example:
-    >>> groups = {"dgn": [{"coverage_final_mean": v} for v in (700.0, 720.0, 740.0)],
+    >>> groups = {"dgn [base]": [{"coverage_final_mean": v} for v in (700.0, 720.0, 740.0)],
     ...           "dgn [no_guide]": [{"coverage_final_mean": v} for v in (500.0, 520.0, 540.0)]}
-    >>> rows = compare_groups(groups, "recipe=default", keys=("coverage_final",))
+    >>> rows = compare_groups(groups, "recipe=base", keys=("coverage_final",))
     >>> rows[1]["recipe"], round(rows[1]["coverage_final_diff"])
     ('no_guide', -200)
 """
@@ -22,19 +22,19 @@ from ergn_rl.evaluation.stats import diff_ci, mean_ci
 
 COLUMNS = (("coverage_final", "cells @ 200"), ("coverage_100", "cells @ 100"),
            ("repaired", "repaired"), ("healthy_100", "healthy @ 100"))
-DEFAULT_RECIPE = "default"
+UNTAGGED = "unnamed"  # the recipe of a label without one: a run older than recipes
 
 
 def split_label(label: str) -> tuple[str, str]:
-    """``"dgn [paper_obs]"`` -> ``("dgn", "paper_obs")``; ``"dgn"`` -> ``("dgn", "default")``."""
+    """``"dgn [paper_obs]"`` -> ``("dgn", "paper_obs")``; ``"dgn"`` -> ``("dgn", "unnamed")``."""
     if label.endswith("]") and " [" in label:
         algo, recipe = label[:-1].split(" [", 1)
         return algo, recipe
-    return label, DEFAULT_RECIPE
+    return label, UNTAGGED
 
 
 def parse_against(against: str) -> tuple[str, str]:
-    """``"recipe=default"`` -> ``("recipe", "default")``; one clear error for anything else."""
+    """``"recipe=base"`` -> ``("recipe", "base")``; one clear error for anything else."""
     field, _, value = against.partition("=")
     if field not in ("recipe", "algo") or not value:
         raise ValueError(f"--against must be recipe=NAME or algo=NAME, got {against!r}")

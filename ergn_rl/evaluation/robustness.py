@@ -11,9 +11,9 @@ One evaluation (``python -m ergn_rl.evaluate``'s ``summary.json``) per method, r
 | path under DIR                               | meaning                                      |
 |----------------------------------------------|----------------------------------------------|
 | ``evals/METHOD/RUN/CONDITION/summary.json``  | one policy on one condition                  |
-| METHOD                                       | ``dgn``, ``ergn_lstm-guide_margin`` (the      |
+| METHOD                                       | ``dgn-base``, ``ergn_lstm-guide_margin`` (the |
 |                                              | recipe after ``-``), ``frontier``             |
-| RUN                                          | the run folder (``p7_dgn_default_s0``), or    |
+| RUN                                          | the run folder (``p7_dgn_base_s0``), or       |
 |                                              | ``eval`` for a scripted baseline              |
 | CONDITION                                    | ``f0.01_l0.25_q0.5``: ``fault_rate``,         |
 |                                              | ``link_drop``, ``loss_prob``                  |
@@ -38,6 +38,7 @@ from pathlib import Path
 
 import yaml
 
+from ergn_rl.config.recipes import recipe_of
 from ergn_rl.evaluation.command import evaluate_lines
 from ergn_rl.evaluation.outputs import inject
 from ergn_rl.evaluation.stats import mean_ci, t_critical
@@ -50,9 +51,9 @@ METRICS = (("coverage_final", "cells @ 200"), ("repaired", "repaired"), ("lost",
            ("breakdowns", "breakdowns"), ("healthy_100", "healthy @ 100"))
 #: a metric that is absent, and 0, while its process is off
 OFF_IS_ZERO = {"breakdowns": "fault_rate", "lost": "loss_prob"}
-ORDER = ("random", "dqn", "dgn", "ergn", "ergn_lstm", "dqn-guide_margin", "dgn-guide_margin",
-         "ergn-guide_margin", "ergn_lstm-guide_margin", "ergn_lstm-guide_margin_faults",
-         "local_frontier", "frontier")
+ORDER = ("random", "dqn", "dgn", "ergn", "ergn_lstm", "dqn-base", "dgn-base", "ergn-base",
+         "ergn_lstm-base", "dqn-guide_margin", "dgn-guide_margin", "ergn-guide_margin",
+         "ergn_lstm-guide_margin", "ergn_lstm-guide_margin_faults", "local_frontier", "frontier")
 NAN = float("nan")
 
 
@@ -89,9 +90,9 @@ def policy_method(policy: Path) -> tuple[str, str]:
     (``RUN/checkpoints/X.pt``), from the run's ``config.yaml``."""
     run = policy.parent.parent if policy.parent.name == "checkpoints" else policy.parent
     cfg = yaml.safe_load((run / "config.yaml").read_text())
-    recipe = cfg.get("recipe_name")
+    recipe = recipe_of(cfg.get("recipe_name"))
     algo = cfg["algo"]["name"]
-    return (algo if recipe in (None, "default", "unnamed") else f"{algo}-{recipe}"), run.name
+    return (algo if recipe is None else f"{algo}-{recipe}"), run.name
 
 
 def plan(root: Path, policies: list[Path], scripted: list[str], conditions: list[dict]

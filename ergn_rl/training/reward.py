@@ -14,7 +14,8 @@ logged returns sum; :class:`TrainingReward` writes a separate ``("next", "agents
 | ``rescuer_bonus``  | per UAV repaired this step within rescue range of ``i``  | 30      | 0     |
 | ``stranded_bonus`` | per such UAV that was already faulty when the step began | 30      | 0     |
 
-(defaults of ``recipe=default`` and ``recipe=paper``; the ``no_*`` recipes zero one term each.)
+(defaults of ``recipe=base``, and so of ``guide_margin``, and of ``recipe=paper``; the ``no_*``
+recipes zero one term each.)
 ``team`` lets a rescuer share the rescued UAV's later discoveries. ``rescues_i`` counts the UAVs
 repaired this step within rescue range of UAV ``i``, a rescuer (healthy after the step, with
 energy to spare before it); ``revives_i`` counts the ones among them that were faulty when the

@@ -1,8 +1,11 @@
 # @package _global_
-# Today's best recipe (the seventh pilot's settings): the paper's DQN with a scripted guide for
-# exploration, credit for rescues, a team share of the reward, three-step returns and three
-# observation additions. Each no_* recipe removes one of these; `paper` removes them all.
-recipe_name: default       # recorded in the run's config.yaml and in sweep folder names
+# The base recipe (the seventh pilot's settings, the plain command's recipe until guide_margin
+# replaced it): the paper's DQN with a scripted guide for exploration, credit for rescues, a team
+# share of the reward, three-step returns and three observation additions. Each no_* recipe
+# removes one of these; `paper` removes them all; `guide_margin` (the default) adds the margin
+# term toward the guide's actions. Runs trained before the rename recorded `default`: the
+# reports read that as `base`.
+recipe_name: base          # recorded in the run's config.yaml and in sweep folder names
 
 env:                       # observation additions beyond the paper's section 2.2.2
   frontier_sensors: true   # 4 directional unexplored-fraction sensors of reach env.sense_radius
