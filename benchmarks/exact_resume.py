@@ -6,8 +6,8 @@ Usage::
     .venv/bin/python benchmarks/exact_resume.py --variants dqn ergn_lstm --threads 1 2
     .venv/bin/python benchmarks/exact_resume.py --smoke              # seconds: env=small
 
-A training run is built as ``python -m ergn_rl.train`` builds it (``Experiment``, default
-recipe, the paper's scenario, ``replay.buffer_size`` world-steps); one real collector batch is
+A training run is built as ``python -m ergn_rl.train`` builds it (``Experiment``, ``recipe=base``,
+the paper's scenario, ``replay.buffer_size`` world-steps); one real collector batch is
 stored and the buffer is filled to capacity with copies of it (the dump's cost depends on the
 bytes, not on their values). Then ``checkpoint("last.pt", exact=...)`` is timed both ways, the
 bytes on disk are counted, and the exact checkpoint is loaded back the way ``resume=`` does
@@ -42,7 +42,7 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 def filled_experiment(variant: str, threads: int, run_dir: Path, extra: list[str]) -> Experiment:
     """A run's pieces with a full replay buffer (one real batch, repeated)."""
-    cfg = compose_config([f"algo={variant}", f"threads={threads}", "device=cpu",
+    cfg = compose_config([f"algo={variant}", "recipe=base", f"threads={threads}", "device=cpu",
                           "logger=none", "loop.progress=off", *extra])
     exp = Experiment(cfg, run_dir)
     exp.build_data()

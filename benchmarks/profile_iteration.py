@@ -4,7 +4,7 @@ then ``loop.updates_per_batch`` DQN updates, split into the loop's parts.
 Usage::
 
     .venv/bin/python benchmarks/profile_iteration.py                      # ERGN-LSTM, 1 thread
-    .venv/bin/python benchmarks/profile_iteration.py --threads 1 2 --recipes default guide_margin
+    .venv/bin/python benchmarks/profile_iteration.py --threads 1 2 --recipes base guide_margin
     .venv/bin/python benchmarks/profile_iteration.py --smoke              # seconds: env=small
 
 The run is built as ``python -m ergn_rl.train`` builds it (``Experiment``: the paper's scenario,
@@ -64,7 +64,7 @@ SMOKE = ["env=small", "replay.buffer_size=4000", "loop.frames_per_batch=400",
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--variant", default="ergn_lstm", choices=["dqn", "dgn", "ergn", "ergn_lstm"])
-    p.add_argument("--recipes", nargs="+", default=["default"])
+    p.add_argument("--recipes", nargs="+", default=["base"])
     p.add_argument("--threads", nargs="+", type=int, default=[1])
     p.add_argument("--epsilon", type=float, default=0.05, help="epsilon while measured")
     p.add_argument("--warmup", type=int, default=6, help="iterations before measuring")

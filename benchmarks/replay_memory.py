@@ -7,7 +7,7 @@ Usage::
     .venv/bin/python benchmarks/replay_memory.py --keep-next-state   # the layout before
     .venv/bin/python benchmarks/replay_memory.py --smoke     # seconds: both layouts, N = 3
 
-One world-step is collected with the variant's policy on the configured scenario (default
+One world-step is collected with the variant's policy on the configured scenario (the base
 recipe, ``env.uavs = N``) and stored as the loop stores it: ``transition_keys`` plus the n-step
 ``steps_to_next_obs``; bytes are those of its tensors (``replay.bytes_per_step``).
 ``--keep-next-state`` stores the next LSTM state too, as the loop did before it left it out of

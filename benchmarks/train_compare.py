@@ -62,7 +62,9 @@ def baseline_tree(rev: str):
 
 def measure(tree: Path, fields: list[str], overrides: list[str], frames: int) -> dict:
     with tempfile.TemporaryDirectory() as run:
-        args = [*overrides, *(f.format(f=frames) for f in fields), "eval.episodes=0",
+        # the base recipe: a tree older than its rename to base has it as its default
+        base = ["recipe=base"] if (tree / "conf/recipe/base.yaml").exists() else []
+        args = [*base, *overrides, *(f.format(f=frames) for f in fields), "eval.episodes=0",
                 "logger=none", "threads=1", f"hydra.run.dir={run}"]
         proc = subprocess.run([sys.executable, "-c", RUNNER, *args], cwd=tree, text=True,
                               capture_output=True, env={**os.environ, "OMP_NUM_THREADS": "1"})

@@ -8,7 +8,7 @@ Usage::
     .venv/bin/python benchmarks/update.py --variants ergn_lstm --threads 1 --profile
     .venv/bin/python benchmarks/update.py --smoke    # seconds: every configuration, tiny sizes
 
-Setup: the training config (``algo=<variant>``, default recipe: ``L = 30``, ``N = 10``,
+Setup: the training config (``algo=<variant>``, ``recipe=base``: ``L = 30``, ``N = 10``,
 ``obs_dim = 67``, hidden 128, ``lstm_hidden`` 64, double DQN, ``n_step = 3``, soft target
 update, Adam, gradient clipping at 10). The replay buffer (``make_replay_buffer``) holds
 ``--worlds x --steps`` world-steps collected by the policy on the real environment,
@@ -104,7 +104,7 @@ def collect(variant: str, worlds: int, steps: int, overrides=(),
     """``(cfg, actor, transitions)``: ``worlds x steps`` world-steps of the variant's policy on
     the configured scenario, stored as the loop stores them (flat, n-step; with
     ``keep_next_state``, also the next LSTM state)."""
-    cfg = compose_config([f"algo={variant}", *overrides], "config")
+    cfg = compose_config([f"algo={variant}", "recipe=base", *overrides], "config")
     scenario = scenario_fields(cfg.env)
     torch.manual_seed(0)
     probe = make_env(scenario, 1)

@@ -2,13 +2,13 @@
 # The attribution study of docs/results.md: each recipe x variant x seed at the paper's scale
 # (800,000 world-steps), two runs at a time with one thread each (scripts/queue.sh: run again,
 # it trains only the runs that have not finished), into their own sweep folder
-# (not docs/results/runs/, which holds the main table's runs only); then selection and
-# evaluation as for the main table, each run's small artifacts under docs/results/STUDY/runs
+# (not docs/results/runs/, which holds the base table's runs only); then selection and
+# evaluation as for the base table, each run's small artifacts under docs/results/STUDY/runs
 # (STUDY: the folder's name), and the comparison table, injected into docs/results.md.
 #   bash scripts/ablation.sh [SWEEP_DIR]              the attribution table (multirun/ablation)
 #   bash scripts/paper_information.sh                 the paper-information study (same steps)
-#   TRAIN_ONLY=1 / SKIP_TRAIN=1 / REUSE_EVAL=1        as in paper_results.sh
-# The recipe=default rows come from the main table's runs (scripts/paper_results.sh), the
+#   TRAIN_ONLY=1 / SKIP_TRAIN=1 / REUSE_EVAL=1        as in base_results.sh
+# The recipe=base rows come from the base table's runs (scripts/base_results.sh), the
 # recipe=paper and recipe=paper_obs rows from the paper-information study.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -24,11 +24,11 @@ ALGOS=${ALGOS:-$STUDY_ALGOS}
 SEEDS=${SEEDS:-0,1,2}
 RECIPES=${RECIPES:-$STUDY_RECIPES}
 ARGS=${ARGS:-}
-# the table: every kept run under these folders against the same variant's recipe=default
+# the table: every kept run under these folders against the same variant's recipe=base
 # (the whole study, whichever part this invocation trained)
-AGAINST=${AGAINST:-recipe=default}
+AGAINST=${AGAINST:-recipe=base}
 ONLY=${ONLY:-$STUDY_ALGOS}
-ORDER=${ORDER:-default,guide_margin,$STUDY_RECIPES,paper_obs,paper}
+ORDER=${ORDER:-base,guide_margin,$STUDY_RECIPES,paper_obs,paper}
 REPORT_DIRS=${REPORT_DIRS:-docs/results/runs docs/results/$STUDY/runs docs/results/paper_information/runs}
 
 if [ -z "${SKIP_TRAIN:-}" ]; then   # one job per run, recipe by recipe: SWEEP/q_ALGO_RECIPE_sSEED

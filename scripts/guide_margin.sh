@@ -2,7 +2,7 @@
 # ERGN-LSTM past 800 cells (docs/results.md, "Learning from the guide's actions"):
 # recipe=guide_margin, 5 seeds at the paper's scale through the attribution study's queue and
 # protocol (which also writes its row of the attribution table), then the best seed's
-# generalisation (scripts/generalise.sh), and a main-table-style report beside recipe=default's
+# generalisation (scripts/generalise.sh), and a main-table-style report beside recipe=base's
 # ERGN-LSTM seeds and the scripted baselines, injected into docs/results.md.
 #   bash scripts/guide_margin.sh            (TRAIN_ONLY / SKIP_TRAIN / REUSE_EVAL as in ablation.sh)
 set -euo pipefail

@@ -14,12 +14,12 @@
 #     search's trials train with seeds 1000+), through the studies' queue into CONFIRM (default
 #     multirun/paper_ceiling), each picked on 100 validation episodes and measured on 500 test
 #     episodes (select_and_evaluate.sh) and kept under docs/results/paper_ceiling/runs/
-#     (keep_run.sh), as scripts/best_recipe.sh does; SKIP_TRAIN=1 evaluates what is trained;
+#     (keep_run.sh), as scripts/paper_results.sh does; SKIP_TRAIN=1 evaluates what is trained;
 #  4. the section: trial table, best choices, importance, cost and the 4 x 5 confirmation beside
 #     the paper's ~300/500/550/600 cells -> docs/results/paper_ceiling/section.md, injected into
 #     docs/results.md when it has the markers.
 #   bash scripts/paper_ceiling.sh [SWEEP] [CONFIRM]     (OUT, DOC: where the kept files and the
-#   section go; ALGOS, SEEDS, N_TRIALS as in scripts/best_recipe.sh)
+#   section go; ALGOS, SEEDS, N_TRIALS as in scripts/paper_results.sh)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}

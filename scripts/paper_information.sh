@@ -3,7 +3,7 @@
 # paper's observation and today's training (recipe=paper_obs), 10 seeds each (the comparison
 # the section's conclusion rests on), ERGN-LSTM with it, 5 seeds, and the three with the paper's
 # whole method (recipe=paper), 3 seeds. The table sets each recipe's ERGN and ERGN-LSTM beside
-# its DGN, and the main table's recipe=default runs beside theirs.
+# its DGN, and the base table's recipe=base runs beside theirs.
 #   bash scripts/paper_information.sh          (TRAIN_ONLY / SKIP_TRAIN / REUSE_EVAL as in ablation.sh)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,6 +14,6 @@ if [ -z "${SKIP_TRAIN:-}" ]; then
   RECIPES=paper ALGOS=dgn,ergn,ergn_lstm SEEDS=0,1,2 TRAIN_ONLY=1 bash scripts/ablation.sh $SWEEP
 fi
 [ -n "${TRAIN_ONLY:-}" ] && exit 0
-SKIP_TRAIN=1 AGAINST=algo=dgn ONLY=default,paper_obs,paper ORDER=default,paper_obs,paper \
+SKIP_TRAIN=1 AGAINST=algo=dgn ONLY=base,paper_obs,paper ORDER=base,paper_obs,paper \
   REPORT_DIRS="docs/results/runs docs/results/paper_information/runs" \
   bash scripts/ablation.sh $SWEEP

@@ -1,70 +1,73 @@
 #!/usr/bin/env bash
-# Regenerates the main table, figures, baselines and generalisation rows of docs/results.md:
-# 4 variants x 5 seeds at the paper's scale (800,000 world-steps) with today's defaults
-# (recipe=default), two runs at a time with one thread each, then selection and evaluation.
-#   bash scripts/paper_results.sh [SWEEP_DIR]                  everything, today's defaults
-#   ARGS="recipe=paper" bash scripts/paper_results.sh DIR      extra overrides for every run
-#   TRAIN_ONLY=1 ALGOS=dqn,dgn SEEDS=0,1 bash scripts/paper_results.sh DIR   part of the sweep
-#   SKIP_TRAIN=1 bash scripts/paper_results.sh DIR              re-evaluates an existing sweep
-#   SKIP_TRAIN=1 REUSE_EVAL=1 bash scripts/paper_results.sh DIR only what is not yet evaluated
-# The attribution study is scripts/ablation.sh.
+# The main table of the README and docs/results.md: every method under the default recipe
+# (recipe=guide_margin) at the paper's scenario and scale (L = 30, N = 10, 800,000 world-steps),
+# seeds 0-4: the paper's DQN, DGN, ERGN and ERGN-LSTM, QMIX and VDN (MLP bodies), MAPPO and IPPO
+# (MLP actors) and MAPPO with the ERGN body (mappo_ergn), beside the scripted baselines and the
+# generalisation of each family's best run (N = 5, N = 20, L = 40).
+#  1. training through the studies' queue (two runs at a time, one thread each; run again, it
+#     trains only what has not finished and resumes what was interrupted) into SWEEP;
+#  2. each run picked on 100 validation episodes and measured on 500 test episodes
+#     (select_and_evaluate.sh's defaults), kept under docs/results/best_recipe/runs/;
+#  3. the scripted baselines on the same 500 test episodes;
+#  4. per family (DQN variants; QMIX / VDN; PPO), the kept run with the best validation score,
+#     evaluated without retraining at N = 5, N = 20 and L = 40 (scripts/generalise.sh);
+#  5. the table of every kept run (train minutes beside cells; rows of another recipe too, e.g.
+#     PPO under no_rescue_credit) into the README and docs/results.md, then the ranking.
+#   bash scripts/paper_results.sh [SWEEP_DIR]                     (default multirun/best_recipe)
+#   ALGOS=dgn,ergn SEEDS=5,6,7,8,9 bash scripts/paper_results.sh   more seeds of some methods
+#   ALGOS=mappo,ippo RECIPE=no_rescue_credit bash scripts/paper_results.sh   another recipe
+#   ALGOS=ergn RECIPE=guide_margin_long bash scripts/paper_results.sh        the 885-cell attempt
+#   SKIP_TRAIN=1 bash scripts/paper_results.sh      evaluate, keep and report what is trained
+# The base recipe's table (the former default) is scripts/base_results.sh.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
-SWEEP=${1:-multirun/paper}
-FRAMES=${FRAMES:-800000}
-ALGOS=${ALGOS:-dqn,dgn,ergn,ergn_lstm}
+SWEEP=${1:-multirun/best_recipe}
+ALGOS=${ALGOS:-dqn,dgn,ergn,ergn_lstm,qmix,vdn,mappo,ippo,mappo_ergn}
 SEEDS=${SEEDS:-0,1,2,3,4}
-ARGS=${ARGS:-}                # extra overrides for every training run
+RECIPE=${RECIPE:-guide_margin}
+FRAMES=${FRAMES:-}            # world-steps (default: the recipe's, 800,000 but for *_long)
+TEST_EPISODES=${TEST_EPISODES:-500}
+DOC=docs/results/best_recipe
+OUT=$DOC/runs
 
-# 1. training: the variants x SEEDS, two jobs at a time (joblib launcher), one thread each;
-#    every other setting is the configs' default. Run folders are NUM_ALGO_RECIPE_sSEED; a job
-#    whose folder already holds a run is refused (so a rerun never overwrites one), and an
-#    interrupted run continues, exactly, with `resume=RUN_DIR`.
-if [ -z "${SKIP_TRAIN:-}" ]; then
-  $PY -m ergn_rl.train -m hydra/launcher=local hydra.launcher.n_jobs=2 threads=1 \
-    seed="$SEEDS" algo="$ALGOS" loop.total_frames="$FRAMES" eval.episodes=0 \
-    loop.progress=lines hydra.sweep.dir="$SWEEP" $ARGS
-fi
-[ -n "${TRAIN_ONLY:-}" ] && exit 0
+# 1-2. train, pick, evaluate and keep
+jobs=$(mktemp)
+trap 'rm -f "$jobs"' EXIT
+for a in ${ALGOS//,/ }; do
+  case $a in   # METHOD_BODY: a method over another network body (algo.body)
+    mappo_*|ippo_*|qmix_*|vdn_*) algo="algo=${a%%_*} algo.body=${a#*_}" ;;
+    *) algo="algo=$a" ;;
+  esac
+  for s in ${SEEDS//,/ }; do
+    echo "q_${a}_${RECIPE}_s$s $algo recipe=$RECIPE seed=$s${FRAMES:+ loop.total_frames=$FRAMES}"
+  done
+done > "$jobs"
+PY=$PY TEST_EPISODES=$TEST_EPISODES bash scripts/train_and_keep.sh "$jobs" "$SWEEP" "$OUT"
 
-# 2. every run: pick its best checkpoint on 20 validation episodes (seed 777), then evaluate
-#    that one on the 100 test episodes (seed 12345, GIF every 4th step) -> evaluation/, and the
-#    last checkpoint on the same test episodes -> evaluation_final/ (reported beside it)
-#    (REUSE_EVAL=1 skips the runs that already have both evaluations)
-# the protocol of the committed tables (select_and_evaluate.sh's defaults are 100 / 500)
-export PY REUSE_EVAL VAL_EPISODES=${VAL_EPISODES:-20} TEST_EPISODES=${TEST_EPISODES:-100}
-ls -d "$SWEEP"/*_s*/ | xargs -P 2 -I{} bash scripts/select_and_evaluate.sh {}
-
-# 3. scripted baselines on the same scenario and evaluation seed
+# 3. the scripted baselines on the same test episodes (seed 12345)
 for algo in random local_frontier frontier; do
-  [ -n "${REUSE_EVAL:-}" ] && [ -f "$SWEEP/baselines/$algo/summary.json" ] && continue
-  $PY -m ergn_rl.evaluate algo=$algo episodes=100 gif_every=4 \
-    out_dir="$SWEEP/baselines/$algo" hydra.run.dir="$SWEEP/baselines/$algo"
+  dst=$DOC/evaluations/$algo
+  [ -f "$dst/summary.json" ] && continue
+  $PY -m ergn_rl.evaluate algo=$algo episodes="$TEST_EPISODES" gif=false out_dir="$dst" \
+    hydra.run.dir="$dst"
 done
 
-# 4. generalisation of the best ERGN-LSTM seed (highest final coverage), no retraining:
-#    N = 5 and 20, and L = 40 (scripts/generalise.sh)
-best=$($PY scripts/best_run.py "$SWEEP/*_ergn_lstm_*s*/evaluation/summary.json")
-echo "best ERGN-LSTM run: $best"
-PY=$PY bash scripts/generalise.sh "$best/checkpoints/best.pt" "$SWEEP/generalisation" ergn_lstm
-
-# 5. the report: table (mean and 95% CI across seeds) and figures, injected into the docs
-$PY -m ergn_rl.report "$SWEEP" --out docs/results --inject docs/results.md --inject README.md
-
-# 6. small artifacts next to the report: per-run logs and summaries, final checkpoints, frames
-rm -rf docs/results/runs docs/results/evaluations
-for run in "$SWEEP"/*_s*/; do
-  PY=$PY bash scripts/keep_run.sh "$run" "docs/results/runs/$(basename "$run")"
+# 4. generalisation of each family's best run by its validation score, no retraining
+for family in "dqn dgn ergn ergn_lstm" "qmix vdn" "mappo ippo mappo_ergn"; do
+  globs=()
+  for a in $family; do globs+=("$OUT/q_${a}_*_s*/selection.csv"); done
+  best=$($PY scripts/best_run.py "${globs[@]}" 2>/dev/null) || continue   # none kept yet
+  name=$(basename "$best")
+  EPISODES=$TEST_EPISODES REUSE_EVAL=1 PY=$PY bash scripts/generalise.sh "$best/policy.pt" \
+    "$SWEEP/generalisation/$name" "$name"
+  for g in "$SWEEP/generalisation/$name"/*/; do
+    dst=$DOC/evaluations/$name@$(basename "$g"); mkdir -p "$dst"
+    cp "$g/summary.json" "$g/coverage_curve.csv" "$dst/"
+  done
 done
-for g in "$SWEEP"/baselines/* "$SWEEP"/generalisation/*; do
-  dst=docs/results/evaluations/$(basename "$g"); mkdir -p "$dst"
-  cp "$g/summary.json" "$g/coverage_curve.csv" "$dst/"
-done
-cp "$SWEEP/baselines/random/final_frame.png" docs/results/final_frame_random.png
-cp "$SWEEP/baselines/random/episode.gif" docs/results/episode_random.gif
-cp "$best/evaluation/final_frame.png" docs/results/final_frame_ergn_lstm.png
-cp "$best/evaluation/episode.gif" docs/results/episode_ergn_lstm.gif
-bestall=$($PY scripts/best_run.py "$SWEEP/*_s*/evaluation/summary.json")
-cp "$bestall/evaluation/final_frame.png" docs/results/final_frame_best.png
-cp "$bestall/evaluation/episode.gif" docs/results/episode_best.gif
+
+# 5. the main table (README, docs/results.md) and the ranking
+$PY -m ergn_rl.report "$OUT" "$DOC/evaluations" --out "$DOC" --inject docs/results.md \
+  --inject README.md
+PY=$PY bash scripts/ranking.sh

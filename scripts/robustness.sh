@@ -1,15 +1,15 @@
 #!/usr/bin/env bash
 # Robustness maps (docs/results.md, "Robustness to faults beyond the battery"): every kept policy
-# of the main table (docs/results/runs/*/policy.pt), the ERGN-LSTM recipe=guide_margin seeds and
-# the three scripted baselines, on the grid fault_rate {0, 0.005, 0.01, 0.02} x link_drop
+# of the main table (recipe=guide_margin: docs/results/best_recipe/runs/, ERGN-LSTM's seeds from
+# docs/results/ablation/runs/), the recipe=guide_margin_faults runs and the three scripted
+# baselines, on the grid fault_rate {0, 0.005, 0.01, 0.02} x link_drop
 # {0, 0.25, 0.5} x loss_prob {0, 0.5} (24 conditions), 100 test episodes each (seed 12345), then
 # the tables and figures (python -m ergn_rl.evaluation.robustness), injected into docs/results.md.
 #   bash scripts/robustness.sh
 # Resumable: an evaluation whose summary.json exists is skipped (only summary.json is kept, under
 # OUT/evals/METHOD/RUN/CONDITION/). Two processes, one thread each, share the evaluations, each
 # running its share in turn (--run: one start-up per share). Overrides:
-#   POLICIES="glob ..."   the learned policies (default: the two sets above; "" for none; add
-#                         the recipe=guide_margin_faults runs here once they are kept)
+#   POLICIES="glob ..."   the learned policies (default: the sets above; "" for none)
 #   SCRIPTED="random local_frontier frontier"   the scripted baselines ("" for none)
 #   FAULT_RATES="0 0.005 0.01 0.02" LINK_DROPS="0 0.25 0.5" LOSS_PROBS="0 0.5"   the grid
 #   EPISODES=100 SEED=12345   test episodes and evaluation seed;  JOBS=2   parallel processes
@@ -21,7 +21,12 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 shopt -s nullglob
-default_policies="docs/results/runs/*/policy.pt docs/results/ablation/runs/q_ergn_lstm_guide_margin_s*/policy.pt"
+main=docs/results/best_recipe/runs
+default_policies="docs/results/ablation/runs/q_ergn_lstm_guide_margin_s*/policy.pt"
+for m in dqn dgn ergn qmix vdn ippo mappo mappo_ergn ergn_lstm_guide_margin_faults; do
+  case $m in *_faults) glob=$main/q_${m}_s*/policy.pt ;; *) glob=$main/q_${m}_guide_margin_s*/policy.pt ;; esac
+  default_policies="$default_policies $glob"
+done
 # shellcheck disable=SC2206
 policies=(${POLICIES-$default_policies})
 SCRIPTED=${SCRIPTED-random local_frontier frontier}

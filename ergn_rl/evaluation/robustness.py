@@ -42,6 +42,7 @@ from ergn_rl.config.recipes import recipe_of
 from ergn_rl.evaluation.command import evaluate_lines
 from ergn_rl.evaluation.outputs import inject
 from ergn_rl.evaluation.stats import mean_ci, t_critical
+from ergn_rl.policies.factory import policy_label
 
 #: the fault parameters, in condition-name order, with their letter and the default grid
 PARAMS = (("fault_rate", "f", (0.0, 0.005, 0.01, 0.02)), ("link_drop", "l", (0.0, 0.25, 0.5)),
@@ -53,7 +54,9 @@ METRICS = (("coverage_final", "cells @ 200"), ("repaired", "repaired"), ("lost",
 OFF_IS_ZERO = {"breakdowns": "fault_rate", "lost": "loss_prob"}
 ORDER = ("random", "dqn", "dgn", "ergn", "ergn_lstm", "dqn-base", "dgn-base", "ergn-base",
          "ergn_lstm-base", "dqn-guide_margin", "dgn-guide_margin", "ergn-guide_margin",
-         "ergn_lstm-guide_margin", "ergn_lstm-guide_margin_faults", "local_frontier", "frontier")
+         "ergn_lstm-guide_margin", "ergn_lstm-guide_margin_faults", "qmix-guide_margin",
+         "vdn-guide_margin", "ippo-guide_margin", "mappo-guide_margin",
+         "mappo_ergn-guide_margin", "local_frontier", "frontier")
 NAN = float("nan")
 
 
@@ -91,7 +94,7 @@ def policy_method(policy: Path) -> tuple[str, str]:
     run = policy.parent.parent if policy.parent.name == "checkpoints" else policy.parent
     cfg = yaml.safe_load((run / "config.yaml").read_text())
     recipe = recipe_of(cfg.get("recipe_name"))
-    algo = cfg["algo"]["name"]
+    algo = policy_label(cfg["algo"])  # mappo_ergn: MAPPO over the ERGN body
     return (algo if recipe is None else f"{algo}-{recipe}"), run.name
 
 
