@@ -6,13 +6,15 @@
 # (docs/results/ranking/marl_eval.json).      bash scripts/ranking.sh
 # Each method's runs come from the study that trained them (each run under its own protocol:
 # docs/results.md, "Setup"); the test-time-noise rows are scripts/test_noise.sh's evaluations of
-# the best_recipe policies; DIRS overrides the list.
+# the best_recipe policies, the scripted baselines those of the main table (500 test episodes);
+# DIRS overrides the list.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 shopt -s nullglob
 default_dirs=(docs/results/runs docs/results/ablation/runs/q_ergn_lstm_guide_margin_s*
-              docs/results/best_recipe/runs docs/results/test_noise/runs docs/results/evaluations)
+              docs/results/best_recipe/runs docs/results/test_noise/runs
+              docs/results/best_recipe/evaluations)
 # shellcheck disable=SC2206
 dirs=(${DIRS:-${default_dirs[@]}})
 existing=()

@@ -11,8 +11,11 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# a scenario and budget small enough for a CLI run in a few seconds
-TINY = ["env=small", "loop.total_frames=1600", "loop.frames_per_batch=400",
+# a scenario and budget small enough for a CLI run in a few seconds, under recipe=base: the
+# default recipe's margin term has the guide decide for every UAV at every step, which the
+# plumbing these runs test does not need (tests/test_guide_margin.py and test_config.py cover
+# the default; a later recipe= in the same list wins)
+TINY = ["recipe=base", "env=small", "loop.total_frames=1600", "loop.frames_per_batch=400",
         "loop.init_random_frames=400", "replay.buffer_size=4000", "replay.batch_size=32",
         "loop.updates_per_batch=4", "explore.eps_frames=800", "loop.checkpoint_every=800",
         "eval.episodes=4", "algo.hidden=32", "algo.q_hidden=[32]", "algo.lstm_hidden=16",

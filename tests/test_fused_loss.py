@@ -94,7 +94,7 @@ def _losses(overrides: tuple, n_step: int, double: bool, loss: str = "l2", **fus
 
 def _td(n_step: int, double: bool, loss: str = "l2"):
     """The ``td`` config node (``make_loss``'s input) with these fields."""
-    return compose([f"td.n_step={n_step}", f"td.double_dqn={str(double).lower()}",
+    return compose(["recipe=base", f"td.n_step={n_step}", f"td.double_dqn={str(double).lower()}",
                     f"td.loss={loss}"]).td
 
 

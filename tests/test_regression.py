@@ -37,7 +37,8 @@ def _rows(path: Path, n: int) -> list[dict]:
                                  "ablation/runs/q_ergn_lstm_guide_margin_s0"])
 def test_the_first_batches_of_a_committed_run_are_retrained_bit_for_bit(run, tmp_path):
     committed = RESULTS / run
-    cfg = OmegaConf.merge(compose([]), OmegaConf.load(committed / "config.yaml"))
+    # fields added since a run was saved take recipe=base's values (the default when it ran)
+    cfg = OmegaConf.merge(compose(["recipe=base"]), OmegaConf.load(committed / "config.yaml"))
     frames = BATCHES * int(cfg.loop.frames_per_batch)
     cfg = OmegaConf.merge(cfg, {"loop": {"total_frames": frames, "checkpoint_every": 0,
                                          "progress": "off"},

@@ -179,12 +179,12 @@ def test_multirun_sweep_and_report(launcher, tiny, tmp_path):
                     "<!-- seeds:start -->\nold seeds\n<!-- seeds:end -->\noutro\n")
     proc = run_cli("ergn_rl.report", [str(sweep), "--out", str(tmp_path / "report"),
                                       "--inject", str(page)])
-    assert "| dqn | 2 |" in proc.stdout and "| ergn | 2 |" in proc.stdout
+    assert "| dqn [base] | 2 |" in proc.stdout and "| ergn [base] | 2 |" in proc.stdout
     text = page.read_text()
-    assert "old" not in text and "| dqn | 2 |" in text and text.endswith("outro\n")
+    assert "old" not in text and "| dqn [base] | 2 |" in text and text.endswith("outro\n")
     seeds = text.split("<!-- seeds:start -->")[1].split("<!-- seeds:end -->")[0]
     assert "| variant | seed 0 | seed 1 |" in seeds
-    assert seeds.count("| dqn | ") == 1 and seeds.count("| ergn | ") == 1
+    assert seeds.count("| dqn [base] | ") == 1 and seeds.count("| ergn [base] | ") == 1
     for name in ("report.md", "results.csv", "training_return.png", "coverage_per_step.png",
                  "healthy_per_step.png"):
         assert (tmp_path / "report" / name).exists(), name

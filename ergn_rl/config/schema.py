@@ -290,8 +290,10 @@ def _check_sequences(cfg: DictConfig) -> None:
 
 
 def _check_margin(cfg: DictConfig) -> None:
-    """The large-margin term learns the frontier guide's actions on single transitions."""
-    if not OmegaConf.select(cfg, "td.margin_coef", default=0):  # (absent in older configs)
+    """The large-margin term learns the frontier guide's actions on single transitions; it is
+    a term of the DQN variants' loss (QMIX, VDN and PPO train without it)."""
+    if (not OmegaConf.select(cfg, "td.margin_coef", default=0)  # (absent in older configs)
+            or cfg.algo.name not in VARIANTS):
         return
     check(cfg.explore.guide == "frontier", "explore.guide", cfg.explore.guide,
           f"frontier when td.margin_coef > 0 (the margin term learns the guide's actions; "

@@ -1,0 +1,4 @@
+- algo=frontier
+- episodes=500
+- gif=false
+- out_dir=docs/results/best_recipe/evaluations/frontier
