@@ -47,10 +47,11 @@ PY=$PY TEST_EPISODES=$TEST_EPISODES bash scripts/train_and_keep.sh "$jobs" "$SWE
 
 # 3. the scripted baselines on the same test episodes (seed 12345)
 for algo in random local_frontier frontier; do
-  dst=$DOC/evaluations/$algo
+  dst=$DOC/evaluations/$algo run=$SWEEP/baselines/$algo
   [ -f "$dst/summary.json" ] && continue
-  $PY -m ergn_rl.evaluate algo=$algo episodes="$TEST_EPISODES" gif=false out_dir="$dst" \
-    hydra.run.dir="$dst"
+  $PY -m ergn_rl.evaluate algo=$algo episodes="$TEST_EPISODES" gif=false out_dir="$run" \
+    hydra.run.dir="$run"
+  mkdir -p "$dst" && cp "$run/summary.json" "$run/coverage_curve.csv" "$dst/"
 done
 
 # 4. generalisation of each family's best run by its validation score, no retraining
@@ -59,6 +60,11 @@ for family in "dqn dgn ergn ergn_lstm" "qmix vdn" "mappo ippo mappo_ergn"; do
   for a in $family; do globs+=("$OUT/q_${a}_*_s*/selection.csv"); done
   best=$($PY scripts/best_run.py "${globs[@]}" 2>/dev/null) || continue   # none kept yet
   name=$(basename "$best")
+  for a in $family; do   # a former best of this family: its rows go
+    for g in "$DOC/evaluations/q_${a}_"*@*; do
+      case ${g##*/} in "$name"@*) ;; *) rm -rf "$g" ;; esac
+    done
+  done
   EPISODES=$TEST_EPISODES REUSE_EVAL=1 PY=$PY bash scripts/generalise.sh "$best/policy.pt" \
     "$SWEEP/generalisation/$name" "$name"
   for g in "$SWEEP/generalisation/$name"/*/; do

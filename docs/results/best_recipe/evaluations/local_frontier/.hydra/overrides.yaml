@@ -1,4 +1,0 @@
-- algo=local_frontier
-- episodes=500
-- gif=false
-- out_dir=docs/results/best_recipe/evaluations/local_frontier

@@ -1,4 +1,0 @@
-- algo=random
-- episodes=500
-- gif=false
-- out_dir=docs/results/best_recipe/evaluations/random
