@@ -30,7 +30,6 @@ from ergn_rl.config.cli import (
     user_errors_in_one_line,
 )
 from ergn_rl.config.compose import conf_dir
-from ergn_rl.config.schema import EVAL_FIELDS, check_fields
 from ergn_rl.evaluation.command import check_command, run_evaluation
 from ergn_rl.evaluation.outputs import format_table
 
@@ -45,7 +44,6 @@ def check_before_hydra(argv: list[str]) -> contextlib.AbstractContextManager:
 @hydra.main(config_path=str(conf_dir()), config_name="evaluate", version_base="1.3")
 @user_errors_in_one_line
 def main(cfg: DictConfig) -> float:
-    check_fields(cfg, EVAL_FIELDS)
     hc = HydraConfig.get()
     out_dir = cfg.out_dir or hc.runtime.output_dir
     summary, env = run_evaluation(cfg, list(hc.overrides.task), out_dir)

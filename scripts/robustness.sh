@@ -8,7 +8,7 @@
 #   bash scripts/robustness.sh
 # Resumable: an evaluation whose summary.json exists is skipped (only summary.json is kept, under
 # OUT/evals/METHOD/RUN/CONDITION/). Two processes, one thread each, share the evaluations, each
-# running its share in turn (--run: one start-up per share). Overrides:
+# running its share in turn (ergn_rl.evaluation.command: one start-up per share). Overrides:
 #   POLICIES="glob ..."   the learned policies (default: the sets above; "" for none)
 #   SCRIPTED="random local_frontier frontier"   the scripted baselines ("" for none)
 #   FAULT_RATES="0 0.005 0.01 0.02" LINK_DROPS="0 0.25 0.5" LOSS_PROBS="0 0.5"   the grid
@@ -50,7 +50,7 @@ if [ -z "${SKIP_EVAL:-}" ]; then
   for k in $(seq 0 $((jobs - 1))); do
     awk -v k="$k" -v n="$jobs" 'NR % n == k' "$work/plan" > "$work/share$k"
     [ -s "$work/share$k" ] || continue
-    OMP_NUM_THREADS=1 $PY -m ergn_rl.evaluation.robustness "$OUT" --run "$work/share$k" &
+    OMP_NUM_THREADS=1 $PY -m ergn_rl.evaluation.command "$work/share$k" &
     pids+=($!)
   done
   for pid in "${pids[@]}"; do wait "$pid"; done

@@ -13,7 +13,6 @@ from omegaconf import OmegaConf
 
 from ergn_rl.config import compose_config, conf_dir, validate_config
 from ergn_rl.config.compose import group_options
-from ergn_rl.config.recipes import DEFAULT_RECIPE
 from ergn_rl.config.schema import FIELDS
 from ergn_rl.envs.config import validate_config as validate_scenario
 from tests.conftest import ROOT, run_cli
@@ -79,7 +78,7 @@ def test_the_plain_command_trains_the_best_recipe():
     """``python -m ergn_rl.train algo=ergn_lstm env.uavs=10`` trains recipe=guide_margin: the
     base recipe with the margin term toward the guide's actions."""
     cfg = compose_config(["algo=ergn_lstm", "env.uavs=10"])
-    assert cfg.recipe_name == DEFAULT_RECIPE == "guide_margin"
+    assert cfg.recipe_name == "guide_margin"
     assert _flat(cfg) == _flat(compose_config(["algo=ergn_lstm", "env.uavs=10",
                                                "recipe=guide_margin"]))
     assert cfg.td.margin_coef == 1.0 and cfg.reward.stranded_bonus == 30.0

@@ -151,9 +151,10 @@ def test_script_end_to_end_tiny(tmp_path):
 
 
 def test_evaluations_in_one_process_write_the_commands_bytes(tmp_path):
-    """``--run``: several evaluations in one process (an ERGN-LSTM checkpoint on two fault
-    conditions, then a scripted baseline) write the same summary.json bytes as one
-    ``python -m ergn_rl.evaluate`` per evaluation, whatever ran before them in the process."""
+    """``python -m ergn_rl.evaluation.command PLAN``: several evaluations in one process (an
+    ERGN-LSTM checkpoint on two fault conditions, then a scripted baseline) write the same
+    summary.json bytes as one ``python -m ergn_rl.evaluate`` per evaluation, whatever ran
+    before them in the process."""
     run = tmp_path / "run"
     tiny = [o for o in TINY if not o.startswith(("loop.total_frames", "eval.episodes",
                                                   "loop.checkpoint_every"))]
@@ -167,7 +168,7 @@ def test_evaluations_in_one_process_write_the_commands_bytes(tmp_path):
     plan = tmp_path / "plan"
     plan.write_text("".join(" ".join([str(tmp_path / "one" / k), *a, *common]) + "\n"
                             for k, a in sources.items()))
-    proc = run_cli("ergn_rl.evaluation.robustness", [str(tmp_path), "--run", str(plan)])
+    proc = run_cli("ergn_rl.evaluation.command", [str(plan)])
     assert proc.stdout.count("done ") == 3
     for name in ("links", "scripted"):  # the second and third of the process
         cli = tmp_path / "cli" / name
@@ -176,5 +177,5 @@ def test_evaluations_in_one_process_write_the_commands_bytes(tmp_path):
         kept = tmp_path / "one" / name
         assert sorted(p.name for p in kept.iterdir()) == ["summary.json"]
         assert (kept / "summary.json").read_bytes() == (cli / "summary.json").read_bytes()
-    again = run_cli("ergn_rl.evaluation.robustness", [str(tmp_path), "--run", str(plan)])
+    again = run_cli("ergn_rl.evaluation.command", [str(plan)])
     assert "done" not in again.stdout  # every folder has its summary: nothing runs

@@ -12,12 +12,11 @@
 
 from __future__ import annotations
 
-#: the plain command's recipe (conf/config.yaml)
-DEFAULT_RECIPE = "guide_margin"
 #: names runs recorded before a recipe was renamed -> its name today
 RENAMED = {"default": "base"}
-#: what runs older than recipes recorded (or lack)
-PRE_RECIPE = (None, "unnamed")
+#: what runs older than recipes recorded (or lack), and the recipe a report gives their labels
+UNTAGGED = "unnamed"
+PRE_RECIPE = (None, UNTAGGED)
 
 
 def recipe_of(recorded: str | None) -> str | None:

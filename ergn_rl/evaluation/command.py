@@ -4,6 +4,8 @@
     from ergn_rl.evaluation.command import evaluate_lines
     evaluate_lines(["out/f0.01 checkpoint=RUN/policy.pt env.fault_rate=0.01 episodes=100"])
 
+    python -m ergn_rl.evaluation.command PLAN    # each line of the file PLAN, in one process
+
 A line is the output folder, then ``ergn_rl.evaluate`` overrides (space-separated); only the
 evaluation's ``summary.json`` is written there, the same bytes as the command's.
 """
@@ -11,6 +13,7 @@ evaluation's ``summary.json`` is written there, the same bytes as the command's.
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -106,3 +109,18 @@ def evaluate_lines(lines: list[str], log=print) -> None:
             part.write_bytes((Path(tmp) / "summary.json").read_bytes())
             os.replace(part, out / "summary.json")
         log(f"done {out}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m ergn_rl.evaluation.command PLAN``: the lines of the file PLAN (for example
+    ``python -m ergn_rl.evaluation.robustness DIR --plan``'s, with more overrides after each)."""
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) != 1 or not Path(args[0]).is_file():
+        sys.exit("usage: python -m ergn_rl.evaluation.command PLAN  (PLAN: a file of "
+                 "'OUT_DIR OVERRIDE ...' lines)")
+    lines = [line for line in Path(args[0]).read_text().splitlines() if line.strip()]
+    evaluate_lines(lines, log=lambda text: print(text, flush=True))
+
+
+if __name__ == "__main__":
+    main()

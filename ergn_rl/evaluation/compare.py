@@ -18,11 +18,11 @@ Example:
 
 from __future__ import annotations
 
+from ergn_rl.config.recipes import UNTAGGED
 from ergn_rl.evaluation.stats import diff_ci, mean_ci
 
 COLUMNS = (("coverage_final", "cells @ 200"), ("coverage_100", "cells @ 100"),
            ("repaired", "repaired"), ("healthy_100", "healthy @ 100"))
-UNTAGGED = "unnamed"  # the recipe of a label without one: a run older than recipes
 
 
 def split_label(label: str) -> tuple[str, str]:

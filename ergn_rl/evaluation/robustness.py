@@ -4,7 +4,7 @@
     python -m ergn_rl.evaluation.robustness docs/results/robustness \
         --out docs/results/robustness --inject docs/results.md
     python -m ergn_rl.evaluation.robustness DIR --plan --policy RUN/policy.pt --scripted frontier
-    python -m ergn_rl.evaluation.robustness DIR --run PLAN    # a plan's evaluations, one process
+    python -m ergn_rl.evaluation.command PLAN    # a plan's evaluations, in one process
 
 One evaluation (``python -m ergn_rl.evaluate``'s ``summary.json``) per method, run and condition:
 
@@ -39,7 +39,6 @@ from pathlib import Path
 import yaml
 
 from ergn_rl.config.recipes import recipe_of
-from ergn_rl.evaluation.command import evaluate_lines
 from ergn_rl.evaluation.outputs import inject
 from ergn_rl.evaluation.stats import mean_ci, t_critical
 from ergn_rl.policies.factory import policy_label
@@ -351,10 +350,6 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--plan", action="store_true",
                         help="print the evaluations still missing instead (one per line: "
                              "folder, then ergn_rl.evaluate arguments)")
-    parser.add_argument("--run", type=Path, metavar="PLAN",
-                        help="run the evaluations of a plan file (--plan's lines, with more "
-                             "ergn_rl.evaluate overrides after each) in this process, keeping "
-                             "each one's summary.json; finished ones are skipped")
     parser.add_argument("--policy", type=Path, action="append", default=[],
                         help="with --plan: a policy .pt (repeatable)")
     parser.add_argument("--scripted", default="", help="with --plan: scripted baselines")
@@ -374,10 +369,6 @@ def main(argv: list[str] | None = None) -> None:
         lines = plan(args.dir, args.policy, _words(args.scripted), conds)
         if lines:
             print("\n".join(lines))
-        return
-    if args.run:
-        evaluate_lines([line for line in args.run.read_text().splitlines() if line.strip()],
-                       log=lambda text: print(text, flush=True))
         return
     out = args.out or args.dir
     try:
