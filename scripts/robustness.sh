@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# Robustness maps (docs/results.md, "Robustness to faults beyond the battery"): every kept policy
-# of the main table (recipe=guide_margin: docs/results/best_recipe/runs/, ERGN-LSTM's seeds from
-# docs/results/ablation/runs/), the recipe=guide_margin_faults runs and the three scripted
+# Robustness maps (docs/results.md, "Robustness to faults beyond the battery"): seeds 0-4 of every
+# method of the main table (recipe=guide_margin: docs/results/best_recipe/runs/, ERGN-LSTM's seeds
+# from docs/results/ablation/runs/), of the recipe=guide_margin_faults runs, and the three scripted
 # baselines, on the grid fault_rate {0, 0.005, 0.01, 0.02} x link_drop
 # {0, 0.25, 0.5} x loss_prob {0, 0.5} (24 conditions), 100 test episodes each (seed 12345), then
 # the tables and figures (python -m ergn_rl.evaluation.robustness), injected into docs/results.md.
@@ -22,9 +22,9 @@ cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 shopt -s nullglob
 main=docs/results/best_recipe/runs
-default_policies="docs/results/ablation/runs/q_ergn_lstm_guide_margin_s*/policy.pt"
+default_policies="docs/results/ablation/runs/q_ergn_lstm_guide_margin_s[0-4]/policy.pt"
 for m in dqn dgn ergn qmix vdn ippo mappo mappo_ergn ergn_lstm_guide_margin_faults; do
-  case $m in *_faults) glob=$main/q_${m}_s*/policy.pt ;; *) glob=$main/q_${m}_guide_margin_s*/policy.pt ;; esac
+  case $m in *_faults) glob=$main/q_${m}_s[0-4]/policy.pt ;; *) glob=$main/q_${m}_guide_margin_s[0-4]/policy.pt ;; esac
   default_policies="$default_policies $glob"
 done
 # shellcheck disable=SC2206

@@ -95,6 +95,10 @@ def test_degradation_by_hand(evals_dir):
     table = rb.degradation_table(list(drops.values()))
     assert "| dgn | 3 | 720.0 | 50.0 ±" in table
     assert "link_drop 0.5: frontier (10.0 ±" in table  # the smallest drop under broken links
+    hover = {**d, "method": "ippo", "base": 150.0, "drop": 0.0, "drop_pct": 0.0}
+    table = rb.degradation_table([*drops.values(), hover])  # explores under half of 800: left out
+    assert "| ippo | 3 | 150.0 | 0.0" in table and "fault_rate 0.02: ippo" not in table
+    assert "fault_rate 0.02: dgn (50.0 ±" in table
 
 
 def test_report_files_tables_and_injection(evals_dir, tmp_path):

@@ -260,9 +260,15 @@ def cells_table(rows: list[dict], key: str = "coverage_final") -> str:
     return "\n".join(lines)
 
 
+#: the smallest drop is named among the methods whose no-fault cells reach this share of the
+#: best method's (random, and a policy that hovers in a cluster, would win by exploring nothing)
+EXPLORES = 0.5
+
+
 def degradation_table(rows: list[dict]) -> str:
     """Markdown: per method, its no-fault cells and the drop (± 95 % CI, % of the no-fault
-    cells) under each single-fault extreme; then the method that drops least under each."""
+    cells) under each single-fault extreme; then the method that drops least under each, among
+    those that explore at least :data:`EXPLORES` of the best no-fault cells."""
     faults = list(dict.fromkeys((r["fault"], r["value"]) for r in rows))
     by = {(r["method"], r["fault"]): r for r in rows}
     methods = list(dict.fromkeys(r["method"] for r in rows))
@@ -274,17 +280,18 @@ def degradation_table(rows: list[dict]) -> str:
                  if (m, f) in by else "-" for f, _ in faults]
         lines.append(f"| {m} | {first['runs']} | {first['base']:.1f} | " + " | ".join(drops)
                      + " |")
-    least = []
+    least, best = [], max(r["base"] for r in rows)
     for f, v in faults:
-        cand = [r for r in rows if r["fault"] == f and r["method"] != "random"]
+        cand = [r for r in rows if r["fault"] == f and r["base"] >= EXPLORES * best]
         if cand:
             cells = min(cand, key=lambda r: r["drop"])
             share = min(cand, key=lambda r: r["drop_pct"])
             least.append(f"{f} {v:g}: {cells['method']} ({_pm(cells['drop'], cells['drop_ci95'])}"
                          f" cells), relative: {share['method']} ({share['drop_pct']:.0f} %)")
     if least:
-        lines += ["", "Smallest drop (random left out: it explores too little to lose much): "
-                  + "; ".join(least) + "."]
+        lines += ["", f"Smallest drop (among the methods that explore at least "
+                  f"{EXPLORES:.0%} of the best no-fault cells; the others explore too little "
+                  f"to lose much): " + "; ".join(least) + "."]
     return "\n".join(lines)
 
 
