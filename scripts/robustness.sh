@@ -22,11 +22,12 @@ cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 shopt -s nullglob
 main=docs/results/best_recipe/runs
+faults=docs/results/guide_margin_faults/runs   # scripts/faults_training.sh
 default_policies="docs/results/ablation/runs/q_ergn_lstm_guide_margin_s[0-4]/policy.pt"
-for m in dqn dgn ergn qmix vdn ippo mappo mappo_ergn ergn_lstm_guide_margin_faults; do
-  case $m in *_faults) glob=$main/q_${m}_s[0-4]/policy.pt ;; *) glob=$main/q_${m}_guide_margin_s[0-4]/policy.pt ;; esac
-  default_policies="$default_policies $glob"
+for m in dqn dgn ergn qmix vdn ippo mappo mappo_ergn; do
+  default_policies="$default_policies $main/q_${m}_guide_margin_s[0-4]/policy.pt"
 done
+default_policies="$default_policies $faults/q_ergn_lstm_guide_margin_faults_s[0-4]/policy.pt"
 # shellcheck disable=SC2206
 policies=(${POLICIES-$default_policies})
 SCRIPTED=${SCRIPTED-random local_frontier frontier}
