@@ -47,7 +47,9 @@ for a in ${ALGOS//,/ }; do
     echo "$name $algo recipe=$RECIPE seed=$s${FRAMES:+ loop.total_frames=$FRAMES}"
   done
 done > "$jobs"
-PY=$PY TEST_EPISODES=$TEST_EPISODES bash scripts/train_and_keep.sh "$jobs" "$SWEEP" "$OUT"
+# (only this recipe's runs: another study sharing SWEEP keeps its own)
+PY=$PY TEST_EPISODES=$TEST_EPISODES bash scripts/train_and_keep.sh "$jobs" "$SWEEP" "$OUT" \
+  "q_*_${RECIPE}_s*"
 
 # 3. the scripted baselines on the same test episodes (seed 12345)
 for algo in random local_frontier frontier; do
