@@ -17,10 +17,8 @@ SEEDS=${SEEDS:-0,1,2,3,4}
 OUT=docs/results/guide_margin_faults/runs
 jobs=$(mktemp)
 trap 'rm -f "$jobs"' EXIT
-for s in ${SEEDS//,/ }; do
-  name=q_ergn_lstm_guide_margin_faults_s$s
-  [ -f "$OUT/$name/evaluation_summary.json" ] && continue   # kept before
-  echo "$name algo=ergn_lstm recipe=guide_margin_faults seed=$s"
+for s in ${SEEDS//,/ }; do   # a run kept before is not trained again (train_and_keep.sh)
+  echo "q_ergn_lstm_guide_margin_faults_s$s algo=ergn_lstm recipe=guide_margin_faults seed=$s"
 done > "$jobs"
 PY=$PY bash scripts/train_and_keep.sh "$jobs" "$SWEEP" "$OUT" "q_ergn_lstm_guide_margin_faults_s*"
 PY=$PY bash scripts/robustness.sh

@@ -6,7 +6,7 @@
 # generalisation of each family's best run (N = 5, N = 20, L = 40).
 #  1. training through the studies' queue (two runs at a time, one thread each; run again, it
 #     trains only what has not finished and resumes what was interrupted; a run already kept
-#     under docs/results/best_recipe/runs/ is not trained again) into SWEEP;
+#     under docs/results/best_recipe/runs/ is not trained again: train_and_keep.sh) into SWEEP;
 #  2. each run picked on 100 validation episodes and measured on 500 test episodes
 #     (select_and_evaluate.sh's defaults), kept under docs/results/best_recipe/runs/;
 #  3. the scripted baselines on the same 500 test episodes;
@@ -41,10 +41,7 @@ for a in ${ALGOS//,/ }; do
     *) algo="algo=$a" ;;
   esac
   for s in ${SEEDS//,/ }; do
-    name=q_${a}_${RECIPE}_s$s
-    # kept before (on this machine or another): not trained again
-    [ -f "$OUT/$name/evaluation_summary.json" ] && continue
-    echo "$name $algo recipe=$RECIPE seed=$s${FRAMES:+ loop.total_frames=$FRAMES}"
+    echo "q_${a}_${RECIPE}_s$s $algo recipe=$RECIPE seed=$s${FRAMES:+ loop.total_frames=$FRAMES}"
   done
 done > "$jobs"
 # (only this recipe's runs: another study sharing SWEEP keeps its own)
