@@ -69,3 +69,24 @@ def test_queue_resumes_an_unfinished_run_that_holds_its_loop_state(tmp_path):
     iterations = [line.split(",")[0] for line in (run / "metrics.csv").read_text().splitlines()]
     assert iterations == ["iteration", "1", "2", "3", "4"]
     assert not any(p.name.startswith("a_s0.unfinished") for p in sweep.iterdir())
+
+
+def test_train_and_keep_skips_the_jobs_kept_before(tmp_path):
+    """scripts/train_and_keep.sh trains only the jobs whose run is not kept under OUT yet (a run
+    kept on another machine is never trained again)."""
+    calls, stub = tmp_path / "calls.txt", tmp_path / "py"
+    stub.write_text(  # stands in for python: records each call; a training leaves final.pt
+        f'#!/usr/bin/env bash\necho "$*" >> {calls}\n'
+        'for a in "$@"; do case $a in hydra.run.dir=*) d=${a#*=}; mkdir -p "$d/checkpoints"; '
+        'touch "$d/checkpoints/final.pt";; esac; done\n')
+    stub.chmod(0o755)
+    jobs, sweep, out = tmp_path / "jobs.txt", tmp_path / "sweep", tmp_path / "kept"
+    jobs.write_text("a_s0 algo=dqn seed=0\nb_s1 algo=dqn seed=1\n")
+    (out / "a_s0").mkdir(parents=True)
+    (out / "a_s0" / "evaluation_summary.json").write_text("{}")
+    proc = subprocess.run(["bash", str(ROOT / "scripts/train_and_keep.sh"), str(jobs), str(sweep),
+                           str(out)], cwd=ROOT, env={**os.environ, "PY": str(stub)},
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    trained = [c for c in calls.read_text().splitlines() if "ergn_rl.train" in c]
+    assert len(trained) == 1 and "seed=1" in trained[0], trained
