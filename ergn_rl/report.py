@@ -271,6 +271,17 @@ def make_comparison(roots: list[Path], out: Path, against: str, name: str,
     return out / f"{name}.md", {"results": table, "seeds": seeds}
 
 
+def _drop_stale_curves(out: Path, written: dict[str, list[str]]) -> None:
+    """Remove each ``KIND_*.csv`` of ``out`` that this report did not write (``written``:
+    kind -> row names), e.g. a generalisation row whose run stopped being its family's best,
+    so ``out`` holds this report's curves only."""
+    for kind, names in written.items():
+        keep = {f"{kind}_{name}.csv" for name in names}
+        for stale in out.glob(f"{kind}_*.csv"):
+            if stale.name not in keep:
+                stale.unlink()
+
+
 def make_report(root: Path | list[Path], out: Path) -> tuple[Path, dict[str, str]]:
     """Write ``report.md``, ``results.csv`` and the figures into ``out``; return
     ``(report path, {"results": markdown table, "seeds": per-seed table})``."""
@@ -296,13 +307,17 @@ def make_report(root: Path | list[Path], out: Path) -> tuple[Path, dict[str, str
         paths = [r["curve"] for r in runs if r.get("curve") and Path(r["curve"]).exists()]
         if paths:
             curves[name] = mean_curve(paths, out / f"curve_{name}.csv")
-        alive = [Path(p).parent / "healthy_curve.csv" for p in paths]
+        # beside each coverage curve: healthy_curve.csv (an evaluation's folder) or
+        # evaluation_healthy_curve.csv (a kept run, scripts/keep_run.sh)
+        alive = [Path(p).with_name(Path(p).name.replace("coverage_curve", "healthy_curve"))
+                 for p in paths]
         if paths and all(p.exists() for p in alive):
             healthy[name] = mean_curve(alive, out / f"healthy_{name}.csv")
         evals = [r["eval"] for r in runs if r.get("eval")]
         if evals:
             s = mean_ci([e["repaired_mean"] for e in evals])
             bars[name] = (s["mean"], s["ci95"])
+    _drop_stale_curves(out, {"curve": list(curves), "healthy": list(healthy)})
     # the figures compare policies on the training scenario; "variant@change" rows
     # (generalisation evaluations) stay in the table only
     order = sorted((k for k in curves if "@" not in k),

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The small artifacts of one evaluated training run, into DST: config, metrics, selection,
-# summaries, the test evaluation's curve and per-episode rows, and the selected policy as a
-# slim checkpoint.
+# summaries, the test evaluation's curves (cells and healthy UAVs per step) and per-episode
+# rows, and the selected policy as a slim checkpoint.
 #   bash scripts/keep_run.sh RUN_DIR DST_DIR
 set -euo pipefail
 PY=${PY:-.venv/bin/python}
@@ -21,6 +21,9 @@ if new != text:
 PYEOF
 cp "$run/evaluation/summary.json" "$dst/evaluation_summary.json"
 cp "$run/evaluation/coverage_curve.csv" "$dst/evaluation_coverage_curve.csv"
+if [ -f "$run/evaluation/healthy_curve.csv" ]; then   # (evaluations older than it have none)
+  cp "$run/evaluation/healthy_curve.csv" "$dst/evaluation_healthy_curve.csv"
+fi
 cp "$run/evaluation/episodes.csv" "$dst/evaluation_episodes.csv"
 if [ -f "$run/summary.json" ]; then cp "$run/summary.json" "$dst/"; fi
 if [ -f "$run/evaluation_final/summary.json" ]; then

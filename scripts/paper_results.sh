@@ -54,7 +54,7 @@ for algo in random local_frontier frontier; do
   [ -f "$dst/summary.json" ] && continue
   $PY -m ergn_rl.evaluate algo=$algo episodes="$TEST_EPISODES" gif=false out_dir="$run" \
     hydra.run.dir="$run"
-  mkdir -p "$dst" && cp "$run/summary.json" "$run/coverage_curve.csv" "$dst/"
+  mkdir -p "$dst" && cp "$run/summary.json" "$run/coverage_curve.csv" "$run/healthy_curve.csv" "$dst/"
 done
 
 # 4. generalisation of each family's best run by its validation score, no retraining
@@ -72,7 +72,7 @@ for family in "dqn dgn ergn ergn_lstm" "qmix vdn" "mappo ippo mappo_ergn"; do
     "$SWEEP/generalisation/$name" "$name"
   for g in "$SWEEP/generalisation/$name"/*/; do
     dst=$DOC/evaluations/$name@$(basename "$g"); mkdir -p "$dst"
-    cp "$g/summary.json" "$g/coverage_curve.csv" "$dst/"
+    cp "$g/summary.json" "$g/coverage_curve.csv" "$g/healthy_curve.csv" "$dst/"
   done
 done
 
