@@ -9,6 +9,12 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from cycler import cycler  # noqa: E402
+
+#: line plots: ten colours solid, then the same ten dashed (20 lines stay apart)
+LINES = cycler(linestyle=["-", "--"]) * cycler(color=plt.cm.tab10.colors)
+#: more legend entries than this go outside the axes, to the right
+LEGEND_INSIDE = 6
 
 
 def read_csv(path: str | Path) -> dict[str, list[float]]:
@@ -26,6 +32,7 @@ def plot_coverage_curves(curves: dict[str, str | Path], out: str | Path, cells: 
     """Figure 10: mean explored cells (or another per-step CSV curve, ``ylabel``) against the
     time step, with the 95% CI as a band."""
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=110)
+    ax.set_prop_cycle(LINES)
     for label, path in curves.items():
         c = read_csv(path)
         lo = [m - h for m, h in zip(c["mean"], c["ci95"])]
@@ -42,6 +49,7 @@ def plot_training_curves(runs: dict[str, list[dict[str, list[float]]]], column: 
     """Figures 8-9: ``column`` of metrics.csv against frames, mean over seeds with a min-max
     band, one line per variant. ``runs`` maps a variant to its seeds' metrics columns."""
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=110)
+    ax.set_prop_cycle(LINES)
     for label, seeds in runs.items():
         series = [_episode_rows(m, column) for m in seeds]
         series = [s for s in series if s[0]]
@@ -100,7 +108,10 @@ def _finish(fig, ax, out, xlabel: str, ylabel: str, title: str, legend: bool = T
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(alpha=0.3)
-    if legend:
+    if legend and len(ax.get_legend_handles_labels()[1]) > LEGEND_INSIDE:
+        fig.set_size_inches(fig.get_figwidth() + 3.2, fig.get_figheight())
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
+    elif legend:
         ax.legend()
     fig.tight_layout()
     fig.savefig(out)
