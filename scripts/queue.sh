@@ -4,8 +4,9 @@
 # eval.episodes=0` into SWEEP/NAME (its log: SWEEP/NAME.log).
 # - A run whose folder has checkpoints/final.pt is finished and is not trained again, so an
 #   interrupted study goes on where it stopped when the same command runs again.
-# - An unfinished run whose last.pt holds the loop's state (loop.exact_resume, the default:
-#   a checkpoints/replay_* folder beside it) is resumed, and continues as if never stopped.
+# - An unfinished run whose last.pt holds the loop's state (loop.exact_resume, the default),
+#   with the replay dump it names beside it (checkpoints/replay_*; MAPPO and IPPO keep none), is
+#   resumed, and continues as if never stopped.
 # - Any other unfinished folder is moved aside (NAME.unfinished.*) and that run starts from
 #   scratch: resumed without its replay buffer, it would follow a different recipe.
 # Hydra's multirun launchers retrain every job of a sweep that is run again, hence this script.
@@ -21,6 +22,11 @@ claims=$(mktemp -d)
 trap 'rm -rf "$claims"' EXIT
 mkdir -p "$sweep"
 
+resumable() {  # RUN: its last.pt holds the loop's state, and the replay dump it names is there
+  [ -f "$1/checkpoints/last.pt" ] || return 1   # (spares python's start)
+  $PY -c "import sys; from ergn_rl.training.loop_state import resumable; sys.exit(not resumable(sys.argv[1]))" "$1"
+}
+
 worker() {
   local name args run start
   while read -r name args; do
@@ -28,7 +34,7 @@ worker() {
     mkdir "$claims/$name" 2>/dev/null || continue     # another worker has it
     run="$sweep/$name"
     [ -f "$run/checkpoints/final.pt" ] && continue     # finished before
-    if compgen -G "$run/checkpoints/replay_*" > /dev/null && [ -f "$run/checkpoints/last.pt" ]; then
+    if resumable "$run" 2>/dev/null; then
       echo "$(date +%T) resume $name"
       # the saved config, with the job's fields on top (its group choices are in it already)
       # shellcheck disable=SC2086

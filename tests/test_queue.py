@@ -7,6 +7,10 @@ import os
 import subprocess
 import sys
 
+import pytest
+
+from ergn_rl.training.loop_state import resumable
+
 from .conftest import ROOT, TINY
 
 ARGS = " ".join(a for a in TINY if not a.startswith(("eval.episodes", "threads", "loop.progress")))
@@ -53,12 +57,13 @@ def test_queue_bad_input_is_one_line(tmp_path):
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "usage" in proc.stderr
 
 
-def test_queue_resumes_an_unfinished_run_that_holds_its_loop_state(tmp_path):
+@pytest.mark.parametrize("algo", ["dqn", "ippo"])  # ippo: on-policy, no replay dump beside last.pt
+def test_queue_resumes_an_unfinished_run_that_holds_its_loop_state(tmp_path, algo):
     jobs, sweep = tmp_path / "jobs.txt", tmp_path / "sweep"
-    jobs.write_text(f"a_s0 algo=dqn seed=0 {ARGS}\n")
+    jobs.write_text(f"a_s0 algo={algo} seed=0 {ARGS}\n")
     run = sweep / "a_s0"
     # an unfinished run: stopped at 800 of its 1600 frames (as a kill after that checkpoint)
-    subprocess.run([sys.executable, "-m", "ergn_rl.train", *ARGS.split(), "algo=dqn", "seed=0",
+    subprocess.run([sys.executable, "-m", "ergn_rl.train", *ARGS.split(), f"algo={algo}", "seed=0",
                     "loop.total_frames=800", "eval.episodes=0", f"hydra.run.dir={run}"],
                    cwd=ROOT, check=True, capture_output=True,
                    env={**os.environ, "OMP_NUM_THREADS": "1", "WANDB_MODE": "offline"})
@@ -90,3 +95,10 @@ def test_train_and_keep_skips_the_jobs_kept_before(tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     trained = [c for c in calls.read_text().splitlines() if "ergn_rl.train" in c]
     assert len(trained) == 1 and "seed=1" in trained[0], trained
+
+
+def test_a_foreign_last_pt_is_not_resumable(tmp_path):
+    (tmp_path / "checkpoints" / "replay_000000400").mkdir(parents=True)
+    assert not resumable(tmp_path)                        # no last.pt
+    (tmp_path / "checkpoints" / "last.pt").write_bytes(b"state at 400 frames")
+    assert not resumable(tmp_path)                        # not a checkpoint: trained again

@@ -172,6 +172,8 @@ def test_a_trial_a_killed_search_left_running_resumes_in_its_own_directory(tmp_p
         "coverage_final_mean": 1.0, "val_episodes": 2, "val_seed": 777, "repaired_mean": 0.0})
     monkeypatch.setattr(T, "load_checkpoint", lambda path: {"config": "seed: 1000\n"})
     monkeypatch.setattr(T, "train_seconds", lambda run_dir: 2.0)
+    # (loop_state.resumable reads last.pt; here a stand-in file: its replay dump decides)
+    monkeypatch.setattr(T, "resumable", lambda run_dir: any(run_dir.glob("checkpoints/replay_*")))
     S.run_search(plan)
 
     assert commands[0] == [f"resume={run}", "threads=1", "eval.episodes=0",

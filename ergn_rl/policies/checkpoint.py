@@ -134,7 +134,7 @@ def load_checkpoint(path: str | Path, map_location="cpu") -> dict:
     try:
         ckpt = torch.load(path, map_location=map_location, weights_only=True)
     except (RuntimeError, EOFError, OSError, pickle.UnpicklingError, zipfile.BadZipFile,
-            AttributeError, ValueError, KeyError) as err:
+            AttributeError, ValueError, KeyError, IndexError) as err:
         raise CheckpointError(f"not an ergn_rl checkpoint (corrupt or truncated): {path}") \
             from err
     if not isinstance(ckpt, dict) or not {"config", "value_net"} <= set(ckpt):

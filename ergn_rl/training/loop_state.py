@@ -34,7 +34,13 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict
 
 from ergn_rl.config import ConfigError
-from ergn_rl.policies.checkpoint import CheckpointWriteError, pause_for_tests, write_error
+from ergn_rl.policies.checkpoint import (
+    CheckpointError,
+    CheckpointWriteError,
+    load_checkpoint,
+    pause_for_tests,
+    write_error,
+)
 
 log = logging.getLogger("ergn_rl")
 
@@ -127,6 +133,20 @@ def prune_replays(ckpt_dir: Path, keep: str | None) -> None:
             shutil.rmtree(path, ignore_errors=True)
 
 
+def resumable(run_dir: Path) -> bool:
+    """Whether ``run_dir/checkpoints/last.pt`` resumes exactly: it holds the loop's state, and
+    the replay dump it names (if any: on-policy algorithms keep none) is beside it."""
+    ckpt_dir = Path(run_dir) / "checkpoints"
+    if not (ckpt_dir / "last.pt").is_file():
+        return False
+    try:
+        ckpt = load_checkpoint(ckpt_dir / "last.pt")
+    except CheckpointError:  # a foreign or truncated file: train from the start
+        return False
+    replay = ckpt.get("replay")
+    return bool(ckpt.get("loop_state")) and (replay is None or (ckpt_dir / replay).is_dir())
+
+
 def _fsync_tree(root: Path) -> None:
     """Flush a written directory's files to disk (a kill is safe without it; a power cut is
     not)."""
@@ -140,4 +160,4 @@ def _fsync_tree(root: Path) -> None:
 
 
 __all__ = ["capture", "restore", "check_same_data", "save_replay", "load_replay", "prune_replays",
-           "base_env"]
+           "resumable", "base_env"]

@@ -4,8 +4,9 @@ unfinished), and its score, the final checkpoint's greedy evaluation on validati
 
 A trial's directory is named by the number of its first try (user attribute ``dir``), so a
 retried trial finds what its first try saved: ``checkpoints/final.pt``, only the score is read;
-``checkpoints/last.pt`` with a ``replay_*`` dump, the run resumes exactly; anything else is moved
-aside (``<n>.unfinished.<time>``, as ``scripts/queue.sh`` does) and trained from the start.
+``checkpoints/last.pt`` with the loop's state (and the ``replay_*`` dump it names, for a replay
+method), the run resumes exactly (:func:`ergn_rl.training.loop_state.resumable`); anything else
+is moved aside (``<n>.unfinished.<time>``, as ``scripts/queue.sh`` does) and trained from the start.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from ergn_rl.envs import scenario_fields
 from ergn_rl.evaluation import evaluate_policy
 from ergn_rl.policies import load_checkpoint, policy_from_checkpoint
 from ergn_rl.policies.checkpoint import config_of
+from ergn_rl.training.loop_state import resumable
 from ergn_rl.training.search_plan import SearchPlan
 from ergn_rl.training.search_space import as_override
 
@@ -136,12 +138,6 @@ def trial_command(plan: SearchPlan, params: dict, number: int, run_dir: Path,
     sampled = [as_override(field, value) for field, value in params.items()]
     return [*TRAIN, *plan.base, *sampled, f"seed={plan.seed_offset + number}", "logger=none",
             *tail]
-
-
-def resumable(run_dir: Path) -> bool:
-    """``last.pt`` holds the loop's state (a ``replay_*`` dump beside it): an exact resume."""
-    ckpt = run_dir / "checkpoints"
-    return (run_dir / LAST).is_file() and any(ckpt.glob("replay_*"))
 
 
 def launch(cmd: list[str], log_path: Path, threads: int) -> int:
