@@ -137,10 +137,11 @@ def resumable(run_dir: Path) -> bool:
     """Whether ``run_dir/checkpoints/last.pt`` resumes exactly: it holds the loop's state, and
     the replay dump it names (if any: on-policy algorithms keep none) is beside it."""
     ckpt_dir = Path(run_dir) / "checkpoints"
-    if not (ckpt_dir / "last.pt").is_file():
+    last = ckpt_dir / "last.pt"
+    if not last.is_file():
         return False
     try:
-        ckpt = load_checkpoint(ckpt_dir / "last.pt")
+        ckpt = load_checkpoint(last)
     except CheckpointError:  # a foreign or truncated file: train from the start
         return False
     replay = ckpt.get("replay")

@@ -36,7 +36,7 @@ from ergn_rl.training.search_space import as_override
 
 log = logging.getLogger("ergn_rl")
 
-FINAL, LAST, LOG = "checkpoints/final.pt", "checkpoints/last.pt", "trial.log"
+FINAL, LOG = "checkpoints/final.pt", "trial.log"
 VALIDATION = "validation.json"
 TRAIN = [sys.executable, "-m", "ergn_rl.train"]
 
