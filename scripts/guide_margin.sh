@@ -17,7 +17,7 @@ echo "best guide_margin run: $best"
 PY=$PY bash scripts/generalise.sh "$best/policy.pt" multirun/guide_margin/generalisation ergn_lstm_guide_margin
 for g in multirun/guide_margin/generalisation/*; do
   dst=$OUT/generalisation/$(basename "$g"); mkdir -p "$dst"
-  cp "$g/summary.json" "$g/coverage_curve.csv" "$dst/"
+  cp "$g/summary.json" "$g/coverage_curve.csv" "$g/healthy_curve.csv" "$dst/"
 done
 $PY -m ergn_rl.report docs/results/runs/*_ergn_lstm_default_s* \
   docs/results/ablation/runs/*_ergn_lstm_guide_margin_s* "$OUT/generalisation" \
