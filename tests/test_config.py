@@ -30,6 +30,7 @@ ABLATIONS = {  # recipe -> the fields it changes from recipe=base
     "no_near_offsets": {"env.near_offsets": False},
     "guide_margin": {"td.margin_coef": 1.0},
     "guide_margin_long": {"td.margin_coef": 1.0, "loop.total_frames": 2_400_000},
+    "guide_margin_beacon": {"td.margin_coef": 1.0, "env.unexplored_beacon_radius": 15},
     "no_rescue_credit_long": {"reward.rescuer_bonus": 0.0, "reward.stranded_bonus": 0.0,
                               "loop.total_frames": 3_200_000},
     "guide_margin_faults": {"td.margin_coef": 1.0, "env.fault_rate": [0.0, 0.02],

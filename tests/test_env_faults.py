@@ -244,6 +244,25 @@ def test_every_link_down():
     assert not nxt["agents", "adjacency"].any()
 
 
+def test_the_unexplored_beacon_is_sensing_links_and_losses_do_not_change_it():
+    """The unexplored beacon reads the shared explored map, like the frontier and the patch:
+    with every link down and UAV 0 lost it equals the beacon of the same world without fault
+    processes, the lost UAV's own included."""
+    positions, energies = [[0, 0], [2, 2], [4, 1]], [1, 10, 10]
+    kw = dict(unexplored_beacon_radius=3, beacon_radius=3)
+    env, td = make(positions, energies, link_drop=1.0, loss_prob=1.0, **kw)
+    base, td0 = make(positions, energies, **kw)
+    cols = columns(env, "unexplored")
+    assert cols == columns(base, "unexplored")
+    for _ in range(3):
+        nxt, td = step(env, td, [FWD, RIGHT, FWD])
+        nxt0, td0 = step(base, td0, [FWD, RIGHT, FWD])
+        o = nxt["agents", "observation"][:, cols]
+        assert torch.equal(o, nxt0["agents", "observation"][:, cols])
+    assert nxt["agents", "lost"].tolist() == [True, False, False]
+    assert o[0].tolist() == pytest.approx([0, 1 / 3, 1])  # the lost UAV on (0, 1): (0, 2)
+
+
 def test_a_link_down_between_uavs_on_one_cell_removes_only_the_adjacency():
     env, td = make([[2, 2], [2, 2], [0, 0]], [10, 10, 10], link_drop=0.5)
     links = [[False, False, True], [False, False, True], [True, True, False]]

@@ -188,8 +188,24 @@ class RefWorld:
                         if dx * dx + dy * dy <= rb * rb]
                 _, _, dx, dy = min(cand) if cand else (0, 0, 0, 0)
                 o += [dx / rb, dy / rb, 1.0] if cand else [0.0, 0.0, 0.0]
+            o += self.unexplored_beacon(x, y)
             rows.append(o)
         return np.array(rows)
+
+
+    def unexplored_beacon(self, x, y):
+        """The offset / Ru and found flag of the nearest unexplored cell within Ru of (x, y),
+        ties to the lower cell index ``a * L + b`` ([] when Ru = 0)."""
+        ru, L = self.cfg.get("unexplored_beacon_radius", 0), self.L
+        if not ru:
+            return []
+        cand = [((a - x) ** 2 + (b - y) ** 2, a * L + b, a - x, b - y)
+                for a in range(L) for b in range(L)
+                if not self.explored[a, b] and (a - x) ** 2 + (b - y) ** 2 <= ru * ru]
+        if not cand:
+            return [0.0, 0.0, 0.0]
+        _, _, dx, dy = min(cand)
+        return [dx / ru, dy / ru, 1.0]
 
 
 def check_world(env_td, ref: RefWorld, reward=None, world=None, tol=1e-5):
@@ -238,6 +254,7 @@ def configs(draw):
         view_radius=draw(st.integers(0, 2)), sense_radius=draw(st.integers(0, 3)),
         beacon_radius=draw(st.integers(0, 4)), frontier_sensors=draw(st.booleans()),
         near_offsets=draw(st.booleans()),
+        unexplored_beacon_radius=draw(st.sampled_from([0, 0, 1, 2, 3, 9])),
     )
 
 
@@ -451,8 +468,9 @@ def test_summed_area_table_stays_exact(explore_radius):
         assert torch.equal(env._s.sat, sat_from_explored(env.explored))
 
 
-SWITCHES = [dict(frontier_sensors=f, near_offsets=n, beacon_radius=rb)
-            for f in (True, False) for n in (True, False) for rb in (0, 3)]
+SWITCHES = [dict(frontier_sensors=f, near_offsets=n, beacon_radius=rb,
+                 unexplored_beacon_radius=ru)
+            for f in (True, False) for n in (True, False) for rb in (0, 3) for ru in (0, 2)]
 
 
 @SETTINGS
@@ -474,10 +492,12 @@ def test_layout_and_obs_dim_agree_for_every_switch_combination(size, view_radius
             ("faulty_neighbours", per_status)]
     want += [("frontier", 4)] * switches["frontier_sensors"]
     want += [("beacons", 6)] * (switches["beacon_radius"] > 0)
+    want += [("unexplored", 3)] * (switches["unexplored_beacon_radius"] > 0)
     assert [(name, b - a) for name, a, b in layout] == want
     assert [a for _, a, _ in layout] == [0] + [b for _, _, b in layout[:-1]]
     dim = (2 + 2 * bits + (2 * view_radius + 1) ** 2 + 2 * per_status
-           + 4 * switches["frontier_sensors"] + 6 * (switches["beacon_radius"] > 0))
+           + 4 * switches["frontier_sensors"] + 6 * (switches["beacon_radius"] > 0)
+           + 3 * (switches["unexplored_beacon_radius"] > 0))
     assert layout[-1][2] == dim == observation_dim(**fields)
     assert UAVExplorationEnv.observation_dim(**fields, max_steps=3) == dim
     env = UAVExplorationEnv(**fields, uavs=1, batch_size=[2], seed=0)
@@ -499,15 +519,16 @@ def merged_direction_counts(counts: torch.Tensor) -> torch.Tensor:
 
 
 def reduced_observation(full: torch.Tensor, layout: dict, frontier_sensors: bool,
-                        near_offsets: bool, beacons: bool) -> torch.Tensor:
+                        near_offsets: bool, beacons: bool, unexplored: bool) -> torch.Tensor:
     """The full observation (every switch on) with the switched-off columns removed (and the
     near/far counts merged by direction)."""
     parts = []
+    off = {"frontier": not frontier_sensors, "beacons": not beacons, "unexplored": not unexplored}
     for name, (a, b) in layout.items():
         col = full[..., a:b]
         if name.endswith("_neighbours") and not near_offsets:
             col = merged_direction_counts(col)
-        if (name == "frontier" and not frontier_sensors) or (name == "beacons" and not beacons):
+        if off.get(name, False):
             continue
         parts.append(col)
     return torch.cat(parts, -1)
@@ -520,13 +541,15 @@ def test_switching_features_off_removes_their_columns(cfg, switches, data):
     observation without those columns (direction counts = near + far counts with
     ``near_offsets=False``), and every other value unchanged."""
     batch = 2
-    cfg = {**cfg, "beacon_radius": max(cfg["beacon_radius"], 1)}
+    radii = ("beacon_radius", "unexplored_beacon_radius")
+    cfg = {**cfg, **{r: max(cfg[r], 1) for r in radii}}
     pos, energy = given_state(cfg, batch, data.draw)
     start = TensorDict({"agents": {"position": pos, "energy": energy}}, batch_size=[batch])
     full = UAVExplorationEnv(**{**cfg, "frontier_sensors": True, "near_offsets": True},
                              batch_size=[batch], seed=0)
-    part = UAVExplorationEnv(**{**cfg, **switches, "beacon_radius": (
-        cfg["beacon_radius"] if switches["beacon_radius"] else 0)}, batch_size=[batch], seed=0)
+    part = UAVExplorationEnv(**{**cfg, **switches, **{r: cfg[r] if switches[r] else 0
+                                                      for r in radii}},
+                             batch_size=[batch], seed=0)
     layout = {name: (a, b) for name, a, b in full.observation_layout}
     td_full = full.reset(start.clone(), set_state=True)
     td_part = part.reset(start.clone(), set_state=True)
@@ -534,7 +557,8 @@ def test_switching_features_off_removes_their_columns(cfg, switches, data):
     for _ in range(data.draw(st.integers(0, 8)) + 1):
         want = reduced_observation(td_full["agents", "observation"], layout,
                                    switches["frontier_sensors"], switches["near_offsets"],
-                                   switches["beacon_radius"] > 0)
+                                   switches["beacon_radius"] > 0,
+                                   switches["unexplored_beacon_radius"] > 0)
         torch.testing.assert_close(td_part["agents", "observation"], want, rtol=0, atol=1e-6)
         for key in td_full.keys(True, True):
             if key not in (("agents", "observation"), ("next", "agents", "observation")):
@@ -606,7 +630,7 @@ def test_beacons_are_bit_identical_to_the_distance_matrix_computation(cfg, radiu
     pos, energy = given_state(cfg, batch, data.draw)
     td = env.reset(TensorDict({"agents": {"position": pos, "energy": energy}}, [batch]),
                    set_state=True)
-    a, b = env.observation_layout[-1][1:]
+    a, b = {name: (a, b) for name, a, b in env.observation_layout}["beacons"]
     n = batch * cfg["uavs"]
     for _ in range(3):
         want = beacons_from_distances(td["agents", "position"], td["agents", "status"], radius)
@@ -614,3 +638,45 @@ def test_beacons_are_bit_identical_to_the_distance_matrix_computation(cfg, radiu
         assert torch.equal(got.view(torch.int32), want.view(torch.int32))
         act = torch.tensor(data.draw(st.lists(st.integers(0, 4), min_size=n, max_size=n)))
         td = env.step_mdp(env.step(td.set(("agents", "action"), act.view(batch, -1))))
+
+
+def unexplored_by_brute_force(cells: list, explored: np.ndarray, radius: int) -> np.ndarray:
+    """The unexplored beacon of UAVs on ``cells`` (``[W][N]`` lists of ``(x, y)``) over the
+    maps ``explored`` ``[W, L, L]``, by scanning every cell in index order (``[W * N, 3]``)."""
+    size, rows = explored.shape[1], []
+    for w, world in enumerate(cells):
+        for x, y in world:
+            best = None
+            for c in range(size * size):  # index order: the first of equal distances is kept
+                a, b = divmod(c, size)
+                d2 = (a - x) ** 2 + (b - y) ** 2
+                if not explored[w, a, b] and d2 <= radius * radius and (
+                        best is None or d2 < best[0]):
+                    best = (d2, a - x, b - y)
+            rows.append([0.0, 0.0, 0.0] if best is None else
+                        [best[1] / radius, best[2] / radius, 1.0])
+    return np.array(rows, dtype=np.float32)
+
+
+@SETTINGS
+@given(size=st.integers(1, 16), uavs=st.integers(1, 4), radius=st.integers(1, 24),
+       data=st.data())
+def test_unexplored_beacon_equals_a_scan_of_every_cell(size, uavs, radius, data):
+    """The unexplored beacon (ranks of the offsets, minimum over the unexplored cells) equals,
+    bit for bit, a scan of the cells in index order, on random maps larger than the reference's
+    (every share of explored cells, the off-map marker untouched)."""
+    batch, n_cells = 2, size * size
+    env = UAVExplorationEnv(size=size, uavs=min(uavs, n_cells), unexplored_beacon_radius=radius,
+                            batch_size=[batch], seed=0)
+    n = env.n_agents
+    share = data.draw(st.sampled_from([0.0, 0.5, 0.9, 1.0]))
+    gen = torch.Generator().manual_seed(data.draw(st.integers(0, 2**16)))
+    explored = torch.rand(batch, n_cells, generator=gen) < share
+    cell = torch.randint(0, n_cells, (batch * n,), generator=gen)
+    cell_map = torch.cat([explored.to(torch.int8), torch.full((batch, 1), -1, dtype=torch.int8)],
+                         1)
+    out = torch.full((batch * n, 3), float("nan"))
+    env._builder._unexplored(out, cell, cell_map)
+    cells = [[divmod(int(c), size) for c in cell[w * n:(w + 1) * n]] for w in range(batch)]
+    want = unexplored_by_brute_force(cells, explored.view(batch, size, size).numpy(), radius)
+    assert np.array_equal(out.numpy().view(np.int32), want.view(np.int32))

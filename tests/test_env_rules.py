@@ -326,6 +326,57 @@ def test_beacons_point_to_the_nearest_healthy_and_faulty_uav_in_reach():
     torch.testing.assert_close(b[1], torch.tensor([-0.4, -0.8, 1, 0, 0, 0]))
 
 
+def painted(observer, unexplored, size):
+    """Positions that leave exactly ``unexplored`` unexplored at reset (every UAV explores its
+    cell): ``observer`` first, then one faulty UAV on each other cell; and their energies."""
+    others = [[x, y] for x in range(size) for y in range(size)
+              if (x, y) not in unexplored and [x, y] != list(observer)]
+    return [list(observer)] + others, [10] + [0] * len(others)
+
+
+@pytest.mark.parametrize("observer, unexplored, radius, want", [
+    # nearest: (3, 2) at sqrt(5); (0, 4) at sqrt(10) is in reach too, (4, 4) is not
+    ((1, 1), [(3, 2), (0, 4), (4, 4)], 4, [2 / 4, 1 / 4, 1]),
+    # a tie at sqrt(2): (1, 3) (cell 1*6 + 3 = 9) before (3, 1) (cell 19) and (3, 3) (21)
+    ((2, 2), [(3, 1), (1, 3), (3, 3)], 2, [-1 / 2, 1 / 2, 1]),
+    # a tie at 1 in one column: (2, 1) (cell 13) before (2, 3) (cell 15)
+    ((2, 2), [(2, 3), (2, 1)], 2, [0, -1 / 2, 1]),
+    ((0, 0), [(3, 4)], 5, [3 / 5, 4 / 5, 1]),  # exactly at the reach: counts
+    ((0, 0), [(5, 1)], 5, [0, 0, 0]),  # sqrt(26), just past the reach: nothing found
+    ((0, 0), [], 9, [0, 0, 0]),  # nothing unexplored at all
+])
+def test_unexplored_beacon_points_to_the_nearest_unexplored_cell(observer, unexplored, radius,
+                                                                 want):
+    """The offset / Ru to the nearest unexplored cell within Ru (Euclidean, inclusive), ties to
+    the lower cell index ``x * L + y``; a 6 x 6 map whose only unexplored cells are listed."""
+    positions, energies = painted(observer, unexplored, 6)
+    env, td = make(positions, energies, size=6, unexplored_beacon_radius=radius)
+    assert env.observation_layout[-1] == ("unexplored", 55, 58)
+    assert env.obs_dim == UAVExplorationEnv.observation_dim(size=6) + 3 == 58
+    assert td["agents", "observation"][0, 55:].tolist() == pytest.approx(want)
+
+
+def test_unexplored_beacon_reads_the_map_after_the_step_and_follows_the_beacons():
+    """The observer flies onto the nearest unexplored cell: explored in that step, so the beacon
+    of the same step's observation points to the next one. With the UAV beacons on, the three
+    values come right after them."""
+    positions, energies = painted((1, 1), [(1, 2), (1, 4)], 5)
+    env, td = make(positions, energies, unexplored_beacon_radius=3, beacon_radius=2)
+    assert [name for name, _, _ in env.observation_layout][-3:] == [
+        "frontier", "beacons", "unexplored"]
+    assert env.obs_dim == UAVExplorationEnv.observation_dim(beacon_radius=2, size=5) + 3
+    assert td["agents", "observation"][0, -3:].tolist() == pytest.approx([0, 1 / 3, 1])
+    nxt, _ = step(env, td, [FWD] + [HOVER] * (len(positions) - 1))
+    assert nxt["agents", "position"][0].tolist() == [1, 2]
+    assert nxt["agents", "observation"][0, -3:].tolist() == pytest.approx([0, 2 / 3, 1])
+    # the faulty UAV on (0, 0) sees (1, 4) at sqrt(17), out of reach 3
+    assert nxt["agents", "observation"][1, -3:].tolist() == [0, 0, 0]
+    # without frontier or beacons the values follow the neighbour counts
+    env, _ = make(positions, energies, unexplored_beacon_radius=3, frontier_sensors=False)
+    assert [name for name, _, _ in env.observation_layout][-2:] == [
+        "faulty_neighbours", "unexplored"]
+
+
 def test_direction_only_neighbours_by_hand():
     """``near_offsets=False``: 9 buckets per status by ``(sign dx + 1) * 3 + (sign dy + 1)``,
     4 = the same cell; the same world as :func:`test_observation_by_hand`."""

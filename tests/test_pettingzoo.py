@@ -49,6 +49,20 @@ def test_spaces_and_agents():
     assert env.state().shape == env.state_space.shape == (8 * 8 + 4 * 3,)
 
 
+def test_unexplored_beacon_bounds():
+    """The unexplored beacon's offsets are bounded by [-1, 1] and its found flag by [0, 1];
+    every observation of an episode lies in the box."""
+    env = parallel_env(**SMALL, unexplored_beacon_radius=3)
+    box = env.observation_space("uav_0")
+    a, b = {name: (a, b) for name, a, b in env.env.observation_layout}["unexplored"]
+    assert (a, b) == (box.shape[0] - 3, box.shape[0])
+    assert box.low[a:b].tolist() == [-1, -1, 0] and box.high[a:b].tolist() == [1, 1, 1]
+    obs, _ = env.reset(seed=1)
+    while env.agents:
+        assert all(box.contains(o) for o in obs.values())
+        obs, *_ = env.step(dict.fromkeys(env.agents, 0))
+
+
 def test_reset_seed_reproduces():
     env = parallel_env(**SMALL)
     first = env.reset(seed=7)[0]

@@ -18,6 +18,7 @@ position_bits: 6       # bits of the binary x and y codes (null: ceil(log2 size)
                        # at L = 30 run on maps up to 64 x 64 (evaluate env.size=40)
 beacon_radius: 15      # reach of the nearest-healthy / nearest-faulty UAV beacons in the observation
                        # (0: off; they reach past comm_range, so lost UAVs stay findable)
+unexplored_beacon_radius: 0  # reach of the offset to the nearest unexplored cell in the observation (0: off)
 frontier_sensors: true # the 4 unexplored-fraction sensors in the observation (false: left out, no summed-area table)
 near_offsets: true     # neighbours within one cell at their exact offset + 8 far directions (false: 8 directions + same cell)
 fault_rate: 0.0        # per-step probability that a healthy UAV breaks down (energy kept, faulty until rescued);

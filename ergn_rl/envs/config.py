@@ -5,7 +5,7 @@ silently truncated: ``1.5`` is an error, ``2.0`` is accepted as ``2``. Switches 
 (``true | false``; ``0``, ``1`` and strings are refused). Hydra's ``ListConfig`` (and any other
 sequence) is accepted for ``energy_init`` and for the ranges of the three fault probabilities
 (``fault_rate``, ``loss_prob``, ``link_drop``: a number or ``[low, high]``). The observation's
-layout and length follow from six fields (:func:`observation_layout`, :func:`observation_dim`).
+layout and length follow from seven fields (:func:`observation_layout`, :func:`observation_dim`).
 """
 
 from __future__ import annotations
@@ -141,7 +141,7 @@ def _as_position_bits(size: int, value) -> int:
 
 
 def _layout(bits: int, view_radius: int, beacon_radius: int, frontier_sensors: bool,
-            near_offsets: bool) -> list[tuple[str, int, int]]:
+            near_offsets: bool, unexplored_beacon_radius: int = 0) -> list[tuple[str, int, int]]:
     per_status = BUCKETS_NEAR_FAR if near_offsets else BUCKETS_DIRECTION
     parts = [("energy", 1), ("status", 1), ("x_bits", bits), ("y_bits", bits),
              ("patch", (2 * view_radius + 1) ** 2), ("healthy_neighbours", per_status),
@@ -150,6 +150,8 @@ def _layout(bits: int, view_radius: int, beacon_radius: int, frontier_sensors: b
         parts.append(("frontier", 4))
     if beacon_radius > 0:
         parts.append(("beacons", 6))
+    if unexplored_beacon_radius > 0:
+        parts.append(("unexplored", 3))
     out, start = [], 0
     for name, n in parts:
         out.append((name, start, start + n))
@@ -160,7 +162,8 @@ def _layout(bits: int, view_radius: int, beacon_radius: int, frontier_sensors: b
 def observation_layout(config: EnvConfig | None = None, /, *, size: int = 30,
                        view_radius: int = 1, position_bits: int | None = None,
                        beacon_radius: int = 0, frontier_sensors: bool = True,
-                       near_offsets: bool = True, **_) -> list[tuple[str, int, int]]:
+                       near_offsets: bool = True, unexplored_beacon_radius: int = 0,
+                       **_) -> list[tuple[str, int, int]]:
     """``[(name, start, stop), ...]``: where each feature sits in the observation.
 
     Of an :class:`EnvConfig` when one is given, else of the fields (validated; the other
@@ -168,24 +171,27 @@ def observation_layout(config: EnvConfig | None = None, /, *, size: int = 30,
     """
     if config is not None:
         return _layout(config.bits, config.view_radius, config.beacon_radius,
-                       config.frontier_sensors, config.near_offsets)
+                       config.frontier_sensors, config.near_offsets,
+                       config.unexplored_beacon_radius)
     size = _as_int("size", size, low=1)
     return _layout(_as_position_bits(size, position_bits),
                    _as_int("view_radius", view_radius, low=0),
                    _as_int("beacon_radius", beacon_radius, low=0),
                    _as_bool("frontier_sensors", frontier_sensors),
-                   _as_bool("near_offsets", near_offsets))
+                   _as_bool("near_offsets", near_offsets),
+                   _as_int("unexplored_beacon_radius", unexplored_beacon_radius, low=0))
 
 
 def observation_dim(size: int = 30, view_radius: int = 1, position_bits: int | None = None,
                     beacon_radius: int = 0, frontier_sensors: bool = True,
-                    near_offsets: bool = True, **_) -> int:
+                    near_offsets: bool = True, unexplored_beacon_radius: int = 0, **_) -> int:
     """Length of one UAV's observation for this configuration:
     ``2 + 2 * bits + (2v+1)^2 + 2 * (17 if near_offsets else 9) + 4 * frontier_sensors
-    + 6 * (beacon_radius > 0)`` (59 at the defaults)."""
+    + 6 * (beacon_radius > 0) + 3 * (unexplored_beacon_radius > 0)`` (59 at the defaults)."""
     return observation_layout(size=size, view_radius=view_radius, position_bits=position_bits,
                               beacon_radius=beacon_radius, frontier_sensors=frontier_sensors,
-                              near_offsets=near_offsets)[-1][2]
+                              near_offsets=near_offsets,
+                              unexplored_beacon_radius=unexplored_beacon_radius)[-1][2]
 
 
 @dataclass(frozen=True)
@@ -215,6 +221,7 @@ class EnvConfig:
     beacon_radius: int = 0
     frontier_sensors: bool = True
     near_offsets: bool = True
+    unexplored_beacon_radius: int = 0
     fault_rate: tuple[float, float] = (0.0, 0.0)
     loss_prob: tuple[float, float] = (0.0, 0.0)
     link_drop: tuple[float, float] = (0.0, 0.0)
@@ -312,6 +319,7 @@ def validate_config(
     beacon_radius=0,
     frontier_sensors=True,
     near_offsets=True,
+    unexplored_beacon_radius=0,
     fault_rate=0.0,
     loss_prob=0.0,
     link_drop=0.0,
@@ -335,6 +343,7 @@ def validate_config(
     beacon_radius = _as_int("beacon_radius", beacon_radius, low=0)
     frontier_sensors = _as_bool("frontier_sensors", frontier_sensors)
     near_offsets = _as_bool("near_offsets", near_offsets)
+    unexplored_beacon_radius = _as_int("unexplored_beacon_radius", unexplored_beacon_radius, low=0)
     bits = _as_position_bits(size, position_bits)
     batch_size = _as_batch_size(batch_size)
     cap = 2 * n_cells + 1  # above any squared distance on the map
@@ -346,6 +355,7 @@ def validate_config(
         sense_radius=sense_radius, position_bits=bits, batch_size=batch_size,
         comm_d2=_sq_threshold(comm_range, cap), rescue_d2=_sq_threshold(rescue_range, cap),
         beacon_radius=beacon_radius, frontier_sensors=frontier_sensors, near_offsets=near_offsets,
+        unexplored_beacon_radius=unexplored_beacon_radius,
         fault_rate=_as_probability("fault_rate", fault_rate),
         loss_prob=_as_probability("loss_prob", loss_prob),
         link_drop=_as_probability("link_drop", link_drop),

@@ -2,8 +2,9 @@
 
 Layout of one UAV's observation (float32), in this order; ``b = position_bits`` (by default
 ``ceil(log2 L)``, at least 1), ``v = view_radius``, ``R = sense_radius``, ``N = uavs``.
-Three switches change it: ``near_offsets`` (the neighbour buckets), ``frontier_sensors`` and
-``beacon_radius`` (present or absent); :func:`observation_layout` gives the index ranges.
+Four switches change it: ``near_offsets`` (the neighbour buckets), ``frontier_sensors``,
+``beacon_radius`` and ``unexplored_beacon_radius`` (present or absent);
+:func:`observation_layout` gives the index ranges.
 
 ==============  ======================  =========================================================
 feature         length (defaults)       content
@@ -34,11 +35,18 @@ beacons         6 (0 when               with ``beacon_radius = Rb > 0``: the off
                                         ``dx / Rb, dy / Rb`` and 1 (found), else ``0, 0, 0``;
                                         then the same for the nearest faulty other UAV (ties:
                                         the lower index)
+unexplored      3 (0 when               with ``unexplored_beacon_radius = Ru > 0``: the offset to
+                unexplored_beacon_      the nearest unexplored cell within Euclidean distance
+                radius = 0)             ``Ru`` as ``dx / Ru, dy / Ru`` and 1 (found), else
+                                        ``0, 0, 0`` (ties: the lower cell index ``x * L + y``)
 ==============  ======================  =========================================================
 
 The beacons reach past ``comm_range``: a faulty UAV out of everyone's communication range is
 otherwise invisible, so a swarm cannot learn to return to the UAVs it lost (the frontier explorer,
-which sees the whole map, rescues most of its faults that way).
+which sees the whole map, rescues most of its faults that way). The unexplored beacon reads the
+same shared explored map as the patch and the frontier (sensing, so broken links and losses do not
+change it): where the frontier's fractions say little (few cells left), it points at the nearest
+cell still to explore.
 
 ``dx``/``dy`` are the other UAV's (or the cell's) coordinates minus this UAV's. North is ``y + 1``
 (action 0). The frontier reads a summed-area table of the unexplored map that the environment
@@ -204,6 +212,36 @@ def beacon_tables(size: int, n_uavs: int, radius: int):
     return torch.cat([key, key]), values, none, shift
 
 
+def unexplored_tables(xs: torch.Tensor, ys: torch.Tensor, size: int, radius: int):
+    """Lookup tables of the unexplored beacon (reach ``radius``), for the cells ``c = x * L + y``.
+
+    The ``K`` offsets ``(dx, dy)`` within ``radius`` that fit on the map are ranked by
+    ``(dx^2 + dy^2, dx, dy)``; for one UAV cell that is the order of the cells by distance, then
+    by index (a cell's index grows with its x, then its y). Returns ``rank`` ``[C, C]`` (int16, or
+    int32 when needed): ``rank[u, c]`` the rank of cell c's offset from cell u, ``K`` (none) when
+    c is out of reach; ``values`` ``[K + 1, 3]`` float32: ``(dx / radius, dy / radius, 1)`` by
+    rank, then ``(0, 0, 0)``.
+    """
+    reach = min(radius, size - 1)
+    ox, oy = square_offsets(reach)
+    d2 = ox * ox + oy * oy
+    keep = d2 <= radius * radius
+    ox, oy, d2 = ox[keep], oy[keep], d2[keep]
+    span = 2 * size - 1
+    order = torch.argsort((d2 * span + ox + size - 1) * span + oy + size - 1)  # distinct keys
+    k = order.numel()
+    dtype = torch.int16 if k < 2**15 else torch.int32
+    rel_rank = torch.full((span * span,), k, dtype=dtype)
+    rel_rank[(ox[order] + size - 1) * span + oy[order] + size - 1] = torch.arange(k).to(dtype)
+    u = (xs * span + ys).to(torch.int32)
+    rel = u.unsqueeze(0) - u.unsqueeze(1) + ((size - 1) * span + size - 1)  # [C(u), C(c)]
+    rank = rel_rank.index_select(0, rel.view(-1)).view(rel.shape)
+    offset = torch.stack([ox[order], oy[order]], 1).to(torch.float64).div(radius)
+    values = torch.cat([torch.cat([offset, torch.ones(k, 1, dtype=torch.float64)], 1),
+                        torch.zeros(1, 3, dtype=torch.float64)]).to(torch.float32)
+    return rank, values
+
+
 class ObservationTables:
     """Lookup tables of the observation, built once per configuration, on ``device``.
 
@@ -242,6 +280,10 @@ class ObservationTables:
             self.beacon_key, self.beacon_values = key.to(device), values.to(device)
             self.beacon_j_mask = (1 << shift) - 1
             self.beacon_none = none
+        if cfg.unexplored_beacon_radius > 0:
+            rank, values = unexplored_tables(xs, ys, size, cfg.unexplored_beacon_radius)
+            self.unexplored_rank, self.unexplored_values = rank.to(device), values.to(device)
+            self.unexplored_none = values.shape[0] - 1  # the rank of "out of reach"
 
     def _pair_tables(self, cfg: EnvConfig, xs, ys, device) -> None:
         """The pair codes (:func:`pair_code_table`) are read at ``rel = u_j - u_i + rel_const``
@@ -281,6 +323,7 @@ class ObservationBuilder:
         self.c0 = lay["healthy_neighbours"][0]
         self.f0 = lay["frontier"][0] if "frontier" in lay else None
         self.b0 = lay["beacons"][0] if "beacons" in lay else None
+        self.u0 = lay["unexplored"][0] if "unexplored" in lay else None
         i64 = torch.int64
         self.rel = torch.empty(self.W, n, n, dtype=torch.int32, device=device)
         self.code8 = torch.empty(m * n, dtype=torch.uint8, device=device)
@@ -288,6 +331,10 @@ class ObservationBuilder:
         self.ones = torch.full((m, n), 1.0 / n, dtype=torch.float32, device=device)
         if self.b0 is not None:
             self.j_index = torch.arange(n, dtype=t.beacon_key.dtype, device=device)
+        if self.u0 is not None:
+            c = t.size * t.size
+            self.u_rank = torch.empty(m, c, dtype=t.unexplored_rank.dtype, device=device)
+            self.u_floor = torch.empty(self.W, c, dtype=self.u_rank.dtype, device=device)
         self.sat_w = t.sat_stride
 
     def pair_codes(self, cell: torch.Tensor, rescuer: torch.Tensor | None, lost=None,
@@ -344,8 +391,8 @@ class ObservationBuilder:
 
         ``cell`` / ``energy`` / ``status``: flat ``[W*N]``; ``bucket``: ``[W*N*N]`` uint8
         neighbour buckets (``0 .. n_buckets``, see :meth:`buckets`); ``cell_map``:
-        ``[W, L*L+1]`` int8; ``sat``: ``[W, L+1, L+1]`` summed-area tables (read only when
-        ``tables.frontier``).
+        ``[W, L*L+1]`` int8 (the patch and the unexplored beacon read it); ``sat``:
+        ``[W, L+1, L+1]`` summed-area tables (read only when ``tables.frontier``).
         """
         t, W, N, m, p = self.t, self.W, self.N, cell.shape[0], self.p
         obs, counts = self._fresh(m, cell.device)
@@ -362,7 +409,9 @@ class ObservationBuilder:
         if self.f0 is not None:
             self._frontier(obs[:, self.f0: self.f0 + 4], cell, sat)
         if self.b0 is not None:
-            self._beacons(obs[:, self.b0:], status)
+            self._beacons(obs[:, self.b0: self.b0 + 6], status)
+        if self.u0 is not None:
+            self._unexplored(obs[:, self.u0: self.u0 + 3], cell, cell_map)
         return obs
 
     def _frontier(self, out: torch.Tensor, cell: torch.Tensor, sat: torch.Tensor) -> None:
@@ -403,3 +452,19 @@ class ObservationBuilder:
         row = torch.add(rel, lost.view(W * N, 2), alpha=2 * t.rel_span)
         values = t.beacon_values.index_select(0, row.view(-1)).view(W * N, 2, 3)
         out.view(W * N, 2, 3).copy_(values)
+
+    def _unexplored(self, out: torch.Tensor, cell: torch.Tensor, cell_map: torch.Tensor) -> None:
+        """Write the unexplored beacon into ``out`` ``[W*N, 3]``: offset / Ru and a found flag to
+        the nearest unexplored cell within ``unexplored_beacon_radius`` of each UAV on ``cell``
+        (``[W*N]``), read from ``cell_map`` ``[W, L*L+1]`` (zeros when there is none; ties: the
+        lower cell index). Of the ranks ``[W, N, L*L]`` of every cell seen from each UAV, those of
+        the explored cells are raised to ``none`` (a maximum with ``none`` times the map's 0/1:
+        every rank is at most ``none``); the minimum over the cells is the rank of the nearest
+        unexplored one (unique: one rank per offset)."""
+        t, W, N = self.t, self.W, self.N
+        c = self.u_floor.shape[1]
+        rank = torch.index_select(t.unexplored_rank, 0, cell, out=self.u_rank).view(W, N, c)
+        floor = self.u_floor.copy_(cell_map[:, :c]).mul_(t.unexplored_none)  # [W, L*L]
+        torch.maximum(rank, floor.unsqueeze(1), out=rank)
+        best = rank.view(W * N, c).amin(1).to(torch.int64)  # [W*N]
+        torch.index_select(t.unexplored_values, 0, best, out=out)

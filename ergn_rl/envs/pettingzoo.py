@@ -53,7 +53,8 @@ from .uav_env import UAVExplorationEnv
 
 __all__ = ["UAVParallelEnv", "parallel_env"]
 
-# observation features with known bounds (others: unbounded); see ergn_rl.envs.observation
+# observation features with known bounds (others: unbounded), (low, high) for every column of the
+# feature or one value per column; see ergn_rl.envs.observation
 _FEATURE_BOUNDS = {
     "energy": (0.0, np.inf),  # a reset may give more than energy_init's upper end
     "status": (0.0, 1.0),
@@ -64,6 +65,7 @@ _FEATURE_BOUNDS = {
     "faulty_neighbours": (0.0, 1.0),
     "frontier": (0.0, 1.0),
     "beacons": (-1.0, 1.0),
+    "unexplored": ((-1.0, -1.0, 0.0), (1.0, 1.0, 1.0)),  # per column: dx / Ru, dy / Ru, found
 }
 
 

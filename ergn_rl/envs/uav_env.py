@@ -64,6 +64,8 @@ class UAVExplorationEnv(EnvBase):
             paper's description).
         beacon_radius: reach (Euclidean) of the two beacons in the observation, the offsets to
             the nearest healthy and the nearest faulty other UAV (0: no beacons).
+        unexplored_beacon_radius: reach (Euclidean) of the unexplored beacon in the observation,
+            the offset to the nearest unexplored cell of the shared explored map (0: off).
         position_bits: bits of the binary x and y codes (``None``: ``ceil(log2 size)``). A larger
             value lets one policy run on larger maps (6 bits: up to 64 x 64).
         fault_rate, loss_prob, link_drop: the three fault processes (random breakdowns, lost
@@ -96,7 +98,8 @@ class UAVExplorationEnv(EnvBase):
     y (9), else by direction (sign dx, sign dy) (8) (``near_offsets=False``: 9 by direction,
     same cell included); the same for faulty ones (17, or 9); fraction of unexplored cells in the
     north/south/west/east rectangles of reach ``sense_radius`` (4, absent with
-    ``frontier_sensors=False``); the beacons (6, with ``beacon_radius > 0``). See
+    ``frontier_sensors=False``); the beacons (6, with ``beacon_radius > 0``); the unexplored
+    beacon (3, with ``unexplored_beacon_radius > 0``). See
     :mod:`ergn_rl.envs.observation` and :attr:`observation_layout`.
 
     Reset: ``reset(td, set_state=True)`` starts from ``("agents", "position")`` and/or
@@ -129,6 +132,7 @@ class UAVExplorationEnv(EnvBase):
         beacon_radius: int = 0,
         frontier_sensors: bool = True,
         near_offsets: bool = True,
+        unexplored_beacon_radius: int = 0,
         fault_rate=0.0,
         loss_prob=0.0,
         link_drop=0.0,
@@ -145,6 +149,7 @@ class UAVExplorationEnv(EnvBase):
             global_scale=global_scale, view_radius=view_radius, sense_radius=sense_radius,
             position_bits=position_bits, batch_size=batch_size, beacon_radius=beacon_radius,
             frontier_sensors=frontier_sensors, near_offsets=near_offsets,
+            unexplored_beacon_radius=unexplored_beacon_radius,
             fault_rate=fault_rate, loss_prob=loss_prob, link_drop=link_drop,
         )
         if render_mode not in (None, "rgb_array"):

@@ -68,6 +68,7 @@ _ADDED_DEFAULTS = {
     "recipe_name": "unnamed", "td.margin_coef": 0.0, "td.margin": 0.8,
     "loop.exact_resume": False, "speed.fused_adam": False,
     "speed.fast_kernels": False, "speed.autocast": None, "eval.seed": None,
+    "env.unexplored_beacon_radius": 0,
 }
 
 

@@ -67,6 +67,8 @@ def make_greedy_actor(net: torch.nn.Module, algo: DictConfig | Mapping, action_s
 SWITCHES = {
     "view_radius": lambda r: f"a {2 * int(r) + 1} x {2 * int(r) + 1} explored patch",
     "beacon_radius": lambda r: "the 6 beacon inputs" if r > 0 else "no beacons",
+    "unexplored_beacon_radius": lambda r: ("the 3 unexplored-beacon inputs" if r > 0
+                                           else "no unexplored beacon"),
     "frontier_sensors": lambda on: "the 4 frontier sensors" if on else "no frontier sensors",
     "near_offsets": lambda on: (f"{BUCKETS_NEAR_FAR if on else BUCKETS_DIRECTION} neighbour "
                                 "buckets per status"),
@@ -119,7 +121,8 @@ def _switch_mismatch(trained: dict, scenario: dict) -> str | None:
     for name, reads in SWITCHES.items():
         was, now = (d.get(name, _DEFAULTS[name]) for d in (trained, scenario))
         if reads(was) != reads(now):
-            allowed = "an integer >= 1" if name == "beacon_radius" and was > 0 else _text(was)
+            allowed = "an integer >= 1" if name.endswith("beacon_radius") and was > 0 else (
+                _text(was))
             return (f"env.{name}={_text(now)} does not fit the checkpoint, trained with "
                     f"env.{name}={_text(was)} (its network reads {reads(was)}, this scenario "
                     f"gives {reads(now)}); allowed: {allowed}")
