@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Decentralised action noise at test time (each UAV replaces its greedy action by a uniform
 # random one with probability eps, its own coin; ergn_rl/policies/noise.py), on every kept
-# learned run:
+# learned run of the table (SOURCES, default below):
 #   1. every policy.pt on VAL_EPISODES validation episodes (seed 777) at each eps of EPS;
 #   2. one eps per method (the folder name without _s<seed>) by the mean of its seeds' cells
 #      on validation (ties -> the smaller eps) -> docs/results/test_noise/validation.csv;
@@ -26,7 +26,12 @@ TEST_EPISODES=${TEST_EPISODES:-500}; TEST_SEED=${TEST_SEED:-12345}
 JOBS=${JOBS:-2}
 shopt -s nullglob
 # shellcheck disable=SC2206
-sources=(${SOURCES:-docs/results/ablation/runs/q_ergn_lstm_guide_margin_s* docs/results/best_recipe/runs/*})
+# the table's runs: the guide_margin DQN variants' seeds 0-4 (ERGN-LSTM's from the attribution
+# study) and every seed of the attempts at 885 cells (guide_margin_beacon, guide_margin_long)
+K=docs/results/best_recipe/runs
+sources=(${SOURCES:-docs/results/ablation/runs/q_ergn_lstm_guide_margin_s[0-4] \
+  $K/q_dqn_guide_margin_s[0-4] $K/q_dgn_guide_margin_s[0-4] $K/q_ergn_guide_margin_s[0-4] \
+  $K/q_*_guide_margin_beacon_s* $K/q_*_guide_margin_long_s*})
 runs=()
 for r in "${sources[@]}"; do [ -f "$r/policy.pt" ] && runs+=("${r%/}"); done
 [ ${#runs[@]} -gt 0 ] || { echo "no kept runs with a policy.pt in: ${sources[*]}"; exit 1; }
