@@ -121,6 +121,38 @@ def test_ppo_loss_equals_torchrl_clip_ppo_loss_when_every_uav_acts(algo, tmp_pat
         sum(out[k] for k in ("loss_objective", "loss_entropy", "loss_critic")).item(), rel=1e-5)
 
 
+def test_the_mappo_critic_reading_the_state_once_is_the_same_function(tmp_path):
+    exact = _experiment(tmp_path / "exact", "mappo")
+    fast = Experiment(compose([*FAST, "algo=mappo", "speed.fast_kernels=true"]), tmp_path / "f")
+    assert [e.critic.module[1].module.state_once for e in (exact, fast)] == [False, True]
+    assert fast.critic.state_dict().keys() == exact.critic.state_dict().keys()  # one checkpoint
+    fast.critic.load_state_dict(exact.critic.state_dict())
+    sub = _ppo_batch(exact)
+    values = [critic(sub.clone()).get(STATE_VALUE) for critic in (exact.critic, fast.critic)]
+    assert values[0].shape == (64, 3, 1) and not torch.equal(values[0], 2 * values[0])
+    assert torch.allclose(values[0], values[1], rtol=1e-5, atol=1e-6)
+    grads = [torch.autograd.grad(v.square().sum(), list(c.parameters()))
+             for v, c in zip(values, (exact.critic, fast.critic))]
+    assert all(torch.allclose(a, b, rtol=1e-4, atol=1e-6) for a, b in zip(*grads))
+
+
+def test_a_mappo_checkpoint_saved_before_the_critic_moved_resumes_exactly(tmp_path):
+    base = [*FAST, "algo=mappo", "loop.checkpoint_every=400", "loop.total_frames=1200"]
+    whole, split = tmp_path / "whole", tmp_path / "split"
+    train(compose(base), whole)
+    train(compose([*base, "loop.total_frames=800"]), split)
+    last = split / "checkpoints" / "last.pt"  # as saved before: the critic's MLP at stage 2
+    ckpt = torch.load(last, weights_only=True)
+    new = "critic_network_params.module.1."
+    ckpt["loss"] = {k.replace(new, "critic_network_params.module.2.") if k.startswith(new)
+                    else k: v for k, v in ckpt["loss"].items()}
+    assert any(k.startswith("critic_network_params.module.2.") for k in ckpt["loss"])
+    torch.save(ckpt, last)
+    train(compose([*base, f"resume={split}"]), tmp_path / "h",
+          overrides=[f"resume={split}", "loop.total_frames=1200"])
+    assert _rows(split) == _rows(whole)
+
+
 def _policy_grad(exp, td) -> list[torch.Tensor]:
     total, _ = exp.algo.masked_loss(exp.loss_module(td.clone()), td)
     params = list(exp.logits_net.parameters())

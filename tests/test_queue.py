@@ -1,5 +1,6 @@
 """scripts/queue.sh, the studies' resumable job queue: every job trained once, a finished run
-never again, an unfinished one moved aside and trained from scratch, bad input one line."""
+never again, an unfinished one moved aside and trained from scratch, bad input one line (also
+scripts/speed_check.sh's)."""
 
 from __future__ import annotations
 
@@ -102,3 +103,11 @@ def test_a_foreign_last_pt_is_not_resumable(tmp_path):
     assert not resumable(tmp_path)                        # no last.pt
     (tmp_path / "checkpoints" / "last.pt").write_bytes(b"state at 400 frames")
     assert not resumable(tmp_path)                        # not a checkpoint: trained again
+
+
+def test_speed_check_names_its_checks_in_one_line_before_any_work(tmp_path):
+    proc = subprocess.run(["bash", str(ROOT / "scripts/speed_check.sh"), str(tmp_path / "s")],
+                          cwd=ROOT, env={**os.environ, "CHECK": "qmix"}, capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 2 and proc.stderr == "CHECK=qmix; allowed: ergn_lstm | mappo\n"
+    assert not (tmp_path / "s").exists()

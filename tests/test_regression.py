@@ -23,7 +23,8 @@ from tests.conftest import compose
 RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results"
 BATCHES = 6  # the buffer fills (8,000 world-steps) and 40 updates follow
 RTOL = 1e-2
-FLOATS = ("loss", "q_mean", "loss_margin", "lr")
+FLOATS = ("loss", "q_mean", "loss_margin", "lr", "loss_objective", "loss_critic",
+          "loss_entropy", "entropy", "explained_variance", "value_mean")
 
 
 def _rows(path: Path, n: int) -> list[dict]:
@@ -33,21 +34,24 @@ def _rows(path: Path, n: int) -> list[dict]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("run", ["runs/0_dqn_default_s1",
-                                 "ablation/runs/q_ergn_lstm_guide_margin_s0"])
-def test_the_first_batches_of_a_committed_run_are_retrained_bit_for_bit(run, tmp_path):
+@pytest.mark.parametrize("run, batches", [
+    ("runs/0_dqn_default_s1", BATCHES), ("ablation/runs/q_ergn_lstm_guide_margin_s0", BATCHES),
+    ("best_recipe/runs/q_mappo_no_rescue_credit_s0", 2)])  # PPO updates from its first batch
+def test_the_first_batches_of_a_committed_run_are_retrained_bit_for_bit(run, batches,
+                                                                         tmp_path):
     committed = RESULTS / run
     # fields added since a run was saved take recipe=base's values (the default when it ran)
-    cfg = OmegaConf.merge(compose(["recipe=base"]), OmegaConf.load(committed / "config.yaml"))
-    frames = BATCHES * int(cfg.loop.frames_per_batch)
+    saved = OmegaConf.load(committed / "config.yaml")
+    cfg = OmegaConf.merge(compose(["recipe=base", f"algo={saved.algo.name}"]), saved)
+    frames = batches * int(cfg.loop.frames_per_batch)
     cfg = OmegaConf.merge(cfg, {"loop": {"total_frames": frames, "checkpoint_every": 0,
                                          "progress": "off"},
                                 "eval": {"episodes": 0}, "logger": {"backend": "none"},
                                 "threads": 1, "device": "cpu"})
     train(cfg, tmp_path / "run")
-    mine, theirs = _rows(tmp_path / "run" / "metrics.csv", BATCHES), _rows(
-        committed / "metrics.csv", BATCHES)
-    assert len(mine) == BATCHES and float(mine[-1]["updates"]) > 0
+    mine, theirs = _rows(tmp_path / "run" / "metrics.csv", batches), _rows(
+        committed / "metrics.csv", batches)
+    assert len(mine) == batches and float(mine[-1]["updates"]) > 0
     for a, b in zip(mine, theirs):
         assert {k: a[k] for k in b if k not in FLOATS} == {k: b[k] for k in b if k not in FLOATS}
         for k in FLOATS:

@@ -7,6 +7,7 @@ so a worker process (``MultiSyncCollector``) or another project can rebuild the 
 | epsilon_at         | ``explore, loop``  | epsilon for a frame count                           |
 | make_loss          | ``td, speed``      | fused ``DQNLoss`` (+ margin) + target updater         |
 | make_target_updater | ``td``            | ``SoftUpdate`` (foreach) or ``HardUpdate`` of a loss  |
+| speed_of           | ``speed``          | the run's speed switches (all off if it has none)     |
 | make_optimizer     | ``optim, speed``   | Adam (fused or not)                                   |
 | update_precision   | ``speed``          | the loss forward's autocast context                   |
 | make_postproc      | ``reward, env``    | per-agent done flags, then the shaped TD reward     |
@@ -19,7 +20,7 @@ import contextlib
 import functools
 
 import torch
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 from tensordict.nn import TensorDictSequential
 from torchrl.collectors import Collector, MultiSyncCollector
 from torchrl.modules import EGreedyModule
@@ -96,6 +97,15 @@ def make_target_updater(loss, td: DictConfig) -> ForeachSoftUpdate | HardUpdate:
     if td.target_update == "soft":
         return ForeachSoftUpdate(loss, tau=float(td.tau))
     return HardUpdate(loss, value_network_update_interval=int(td.hard_update_interval))
+
+
+#: the ``speed`` group of a config saved before it existed: every switch off
+SPEED_EXACT = {"fused_adam": False, "fast_kernels": False, "autocast": None}
+
+
+def speed_of(cfg: DictConfig) -> DictConfig:
+    """The run's ``speed`` group, or :data:`SPEED_EXACT` for a config that has none."""
+    return cfg.get("speed") or OmegaConf.create(SPEED_EXACT)
 
 
 def make_optimizer(loss, optim: DictConfig, speed: DictConfig) -> torch.optim.Adam:

@@ -78,10 +78,22 @@ def training_payload(cfg: DictConfig, value_net, loss_module, optimizer, epsilon
 def restore(ckpt: dict, value_net, loss_module, optimizer) -> tuple[Counters, float]:
     """Load a training checkpoint's state; returns ``(counters, training seconds so far)``."""
     value_net.load_state_dict(ckpt["value_net"])
-    loss_module.load_state_dict(ckpt["loss"])
+    loss_module.load_state_dict(moved_critic_keys(ckpt["loss"]))
     optimizer.load_state_dict(ckpt["optimizer"])
     set_rng_state(ckpt["rng"])
     return Counters(**ckpt["counters"]), float(ckpt["train_seconds"])
+
+
+#: MAPPO checkpoints saved before its critic read the state and the observation itself: the
+#: critic's MLP was stage 2 of the critic (after a concatenation stage), now stage 1
+_OLD_CRITIC, _NEW_CRITIC = "critic_network_params.module.2.", "critic_network_params.module.1."
+
+
+def moved_critic_keys(loss_state: dict) -> dict:
+    """The loss's ``state_dict`` with an older MAPPO critic's keys renamed to today's (no other
+    loss has a third critic stage)."""
+    return {(_NEW_CRITIC + k[len(_OLD_CRITIC):] if k.startswith(_OLD_CRITIC) else k): v
+            for k, v in loss_state.items()}
 
 
 def next_multiple(frames: int, every: int) -> int:

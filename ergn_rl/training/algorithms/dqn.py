@@ -16,7 +16,6 @@ import logging
 from pathlib import Path
 
 import torch
-from omegaconf import OmegaConf
 from tensordict import TensorDictBase
 
 from ergn_rl.envs import make_env
@@ -31,10 +30,6 @@ from ergn_rl.training.exploration import GUIDE_ACTION
 from ergn_rl.training.n_step import n_step_returns
 
 log = logging.getLogger("ergn_rl")
-
-#: the ``speed`` group of a config saved before it existed: every switch off
-SPEED_EXACT = {"fused_adam": False, "fast_kernels": False, "autocast": None}
-
 
 class DQN(Algorithm):
     """Off-policy value learning from replay; subclasses change the loss (:meth:`make_loss`)
@@ -52,7 +47,7 @@ class DQN(Algorithm):
         self.learn_guide = self.margin_term and float(cfg.td.margin_coef) > 0
         self.explore_policy, self.egreedy = B.make_exploration(
             self.actor, action_spec, cfg.explore, device, record_guide=self.learn_guide)
-        speed = cfg.get("speed") or OmegaConf.create(SPEED_EXACT)
+        speed = B.speed_of(cfg)
         self.loss_module, self.target_updater = self.make_loss(probe, bool(speed.fast_kernels))
         self.optimizer = B.make_optimizer(self.loss_module, cfg.optim, speed)
         self.precision = lambda: B.update_precision(speed, device)

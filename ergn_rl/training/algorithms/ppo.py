@@ -8,7 +8,8 @@ parameters shared by the UAVs.
 | actor      | body -> head -> ``("agents", "logits")`` ``[*B, N, 5]`` -> ``Categorical``        |
 | critic     | ``MultiAgentMLP`` (shared) -> ``("agents", "state_value")`` ``[*B, N, 1]``;         |
 |            | MAPPO reads the agent-specific global state ``concat(state, o_j)``            |
-|            | (:mod:`.state`), IPPO its own observation ``o_j``                            |
+|            | (:mod:`.critic`; ``speed.fast_kernels``: the state's part once per world),     |
+|            | IPPO its own observation ``o_j``                                           |
 | data path  | the collector batch itself (on-policy); GAE on it once                      |
 |            | (``algo.ppo.gamma``, ``lmbda``) over the recipe's per-UAV training reward     |
 | update     | ``algo.ppo.epochs`` passes over the batch, ``algo.ppo.minibatches`` shuffled   |
@@ -26,9 +27,8 @@ from __future__ import annotations
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
-from torchrl.modules import MultiAgentMLP, ProbabilisticActor
+from torchrl.modules import ProbabilisticActor
 from torchrl.modules.value_norm import PopArtValueNorm
 from torchrl.objectives.multiagent import IPPOLoss, MAPPOLoss
 
@@ -36,7 +36,6 @@ from ergn_rl.envs.keys import (
     ACTION,
     AGENT_DONE,
     AGENT_TERMINATED,
-    OBSERVATION,
     STATUS,
     TRAIN_REWARD,
 )
@@ -45,14 +44,12 @@ from ergn_rl.policies.factory import LOGITS
 from ergn_rl.policies.loader import make_greedy_actor
 from ergn_rl.training import builders as B
 from ergn_rl.training.algorithms.base import Algorithm
-from ergn_rl.training.algorithms.state import STATE, GlobalState, state_dim
+from ergn_rl.training.algorithms.critic import STATE_VALUE, make_critic
 from ergn_rl.training.checkpoints import Counters
 
-STATE_VALUE = ("agents", "state_value")
 LOG_PROB = ("agents", "action_log_prob")
 ADVANTAGE = ("agents", "advantage")
 VALUE_TARGET = ("agents", "value_target")
-CRITIC_INPUT = ("agents", "critic_input")
 #: a UAV's action has an effect when it is healthy at the start of the step
 ACTING = STATUS
 
@@ -63,34 +60,6 @@ def make_actor(logits_net: nn.Module, action_spec) -> ProbabilisticActor:
     return ProbabilisticActor(logits_net, in_keys={"logits": LOGITS}, out_keys=[ACTION],
                               spec=action_spec, distribution_class=torch.distributions.Categorical,
                               return_log_prob=True, log_prob_key=LOG_PROB)
-
-
-class _AgentState(nn.Module):
-    """``concat(state, o_j)`` for every UAV j: MAPPO's agent-specific global state."""
-
-    def forward(self, state: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
-        return torch.cat([state.unsqueeze(-2).expand(*obs.shape[:-1], state.shape[-1]), obs], -1)
-
-
-def make_critic(name: str, probe, ppo, device) -> TensorDictModule:
-    """``mappo``: global state + own observation -> value; ``ippo``: own observation -> value.
-    A ``MultiAgentMLP`` with shared parameters (``algo.ppo.critic_depth`` x
-    ``critic_hidden``, ReLU, as MAPPO's MLP)."""
-    n, width = probe.n_agents, probe.obs_dim
-    stages: list[TensorDictModule] = []
-    in_key = OBSERVATION
-    if name == "mappo":
-        size = probe.config.size
-        stages += [GlobalState(size, probe.config.energy_norm),
-                   TensorDictModule(_AgentState(), in_keys=[STATE, OBSERVATION],
-                                    out_keys=[CRITIC_INPUT])]
-        width, in_key = width + state_dim(size, n), CRITIC_INPUT
-    mlp = MultiAgentMLP(n_agent_inputs=width, n_agent_outputs=1, n_agents=n, centralized=False,
-                        share_params=True, depth=int(ppo.critic_depth),
-                        num_cells=int(ppo.critic_hidden), activation_class=nn.ReLU,
-                        device=device)
-    stages.append(TensorDictModule(mlp, in_keys=[in_key], out_keys=[STATE_VALUE]))
-    return TensorDictSequential(*stages, selected_out_keys=[STATE_VALUE])
 
 
 def make_ppo_loss(name: str, actor, critic, ppo, device):
@@ -135,7 +104,8 @@ class PPO(Algorithm):
         action_spec = probe.full_action_spec_unbatched.to(device)
         self.explore_policy = make_actor(self.logits_net, action_spec)
         self.actor = make_greedy_actor(self.logits_net, cfg.algo, action_spec)
-        self.critic = make_critic(cfg.algo.name, probe, ppo, device)
+        self.critic = make_critic(cfg.algo.name, probe, ppo, device,
+                                  state_once=bool(B.speed_of(cfg).fast_kernels))
         self.loss_module = make_ppo_loss(cfg.algo.name, self.explore_policy, self.critic, ppo,
                                          device)
         self.optimizer = torch.optim.Adam(self.loss_module.parameters(), lr=float(ppo.lr),
