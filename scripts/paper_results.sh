@@ -13,7 +13,8 @@
 #  4. per family (DQN variants; QMIX / VDN; PPO), the kept run with the best validation score,
 #     evaluated without retraining at N = 5, N = 20 and L = 40 (scripts/generalise.sh);
 #  5. the table of every kept run (train minutes beside cells; rows of another recipe too, e.g.
-#     PPO under no_rescue_credit) into the README and docs/results.md, then the ranking.
+#     PPO under no_rescue_credit) into the README and docs/results.md, every method against DGN
+#     under guide_margin (Welch differences), then the ranking.
 #   bash scripts/paper_results.sh [SWEEP_DIR]                     (default multirun/best_recipe)
 #   ALGOS=dgn,ergn SEEDS=5,6,7,8,9 bash scripts/paper_results.sh   more seeds of some methods
 #   ALGOS=mappo,ippo RECIPE=no_rescue_credit bash scripts/paper_results.sh   another recipe
@@ -57,12 +58,16 @@ for algo in random local_frontier frontier; do
   mkdir -p "$dst" && cp "$run/summary.json" "$run/coverage_curve.csv" "$run/healthy_curve.csv" "$dst/"
 done
 
-# 4. generalisation of each family's best run by its validation score, no retraining
+# 4. generalisation of each family's best run by its validation score, no retraining (skipped
+#    where its three rows are kept already)
 for family in "dqn dgn ergn ergn_lstm" "qmix vdn" "mappo ippo mappo_ergn"; do
   globs=()
   for a in $family; do globs+=("$OUT/q_${a}_*_s*/selection.csv"); done
   best=$($PY scripts/best_run.py "${globs[@]}" 2>/dev/null) || continue   # none kept yet
   name=$(basename "$best")
+  kept=0
+  for v in uavs5 uavs20 size40; do [ -f "$DOC/evaluations/$name@$v/summary.json" ] && kept=$((kept + 1)); done
+  [ "$kept" = 3 ] && continue   # kept before (the same policy on the same episodes)
   for a in $family; do   # a former best of this family: its rows go
     for g in "$DOC/evaluations/q_${a}_"*@*; do
       case ${g##*/} in "$name"@*) ;; *) rm -rf "$g" ;; esac
@@ -76,7 +81,10 @@ for family in "dqn dgn ergn ergn_lstm" "qmix vdn" "mappo ippo mappo_ergn"; do
   done
 done
 
-# 5. the main table (README, docs/results.md) and the ranking
+# 5. the main table (README, docs/results.md), every method against DGN under the default recipe
+#    (Welch intervals over seeds: the rescue mask is ERGN's row), and the ranking
 $PY -m ergn_rl.report "$OUT" "$DOC/evaluations" --out "$DOC" --inject docs/results.md \
   --inject README.md
+$PY -m ergn_rl.report "$OUT" --against algo=dgn --only guide_margin --name against_dgn \
+  --out "$DOC" --inject docs/results.md
 PY=$PY bash scripts/ranking.sh
