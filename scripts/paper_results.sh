@@ -19,6 +19,8 @@
 #   ALGOS=dgn,ergn SEEDS=5,6,7,8,9 bash scripts/paper_results.sh   more seeds of some methods
 #   ALGOS=mappo,ippo RECIPE=no_rescue_credit bash scripts/paper_results.sh   another recipe
 #   ALGOS=ergn RECIPE=guide_margin_long bash scripts/paper_results.sh        the 885-cell attempt
+#   ALGOS=mappo RECIPE=no_rescue_credit_long SPEED=fast bash scripts/paper_results.sh
+#                                 MAPPO's long budget with its critic switch (2.3x; benchmarks.md)
 #   SKIP_TRAIN=1 bash scripts/paper_results.sh      evaluate, keep and report what is trained
 # The base recipe's table (the former default) is scripts/base_results.sh.
 set -euo pipefail
@@ -29,7 +31,9 @@ ALGOS=${ALGOS:-dqn,dgn,ergn,ergn_lstm,qmix,vdn,mappo,ippo,mappo_ergn}
 SEEDS=${SEEDS:-0,1,2,3,4}
 RECIPE=${RECIPE:-guide_margin}
 FRAMES=${FRAMES:-}            # world-steps (default: the recipe's, 800,000 but for *_long)
+SPEED=${SPEED:-}              # speed=SPEED for the runs trained (default: exact, bit for bit)
 TEST_EPISODES=${TEST_EPISODES:-500}
+case $SPEED in ""|exact|fast) ;; *) echo "SPEED=$SPEED; allowed: exact | fast" >&2; exit 2 ;; esac
 DOC=docs/results/best_recipe
 OUT=$DOC/runs
 
@@ -42,7 +46,7 @@ for a in ${ALGOS//,/ }; do
     *) algo="algo=$a" ;;
   esac
   for s in ${SEEDS//,/ }; do
-    echo "q_${a}_${RECIPE}_s$s $algo recipe=$RECIPE seed=$s${FRAMES:+ loop.total_frames=$FRAMES}"
+    echo "q_${a}_${RECIPE}_s$s $algo recipe=$RECIPE seed=$s${FRAMES:+ loop.total_frames=$FRAMES}${SPEED:+ speed=$SPEED}"
   done
 done > "$jobs"
 # (only this recipe's runs: another study sharing SWEEP keeps its own)

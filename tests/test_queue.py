@@ -1,6 +1,6 @@
 """scripts/queue.sh, the studies' resumable job queue: every job trained once, a finished run
 never again, an unfinished one moved aside and trained from scratch, bad input one line (also
-scripts/speed_check.sh's)."""
+that of the study scripts speed_check.sh and paper_results.sh)."""
 
 from __future__ import annotations
 
@@ -105,9 +105,13 @@ def test_a_foreign_last_pt_is_not_resumable(tmp_path):
     assert not resumable(tmp_path)                        # not a checkpoint: trained again
 
 
-def test_speed_check_names_its_checks_in_one_line_before_any_work(tmp_path):
-    proc = subprocess.run(["bash", str(ROOT / "scripts/speed_check.sh"), str(tmp_path / "s")],
-                          cwd=ROOT, env={**os.environ, "CHECK": "qmix"}, capture_output=True,
-                          text=True, timeout=60)
-    assert proc.returncode == 2 and proc.stderr == "CHECK=qmix; allowed: ergn_lstm | mappo\n"
+@pytest.mark.parametrize("script, env, line", [
+    ("speed_check.sh", {"CHECK": "qmix"}, "CHECK=qmix; allowed: ergn_lstm | mappo\n"),
+    ("paper_results.sh", {"SPEED": "turbo"}, "SPEED=turbo; allowed: exact | fast\n")])
+def test_a_study_script_names_a_bad_field_in_one_line_before_any_work(script, env, line,
+                                                                       tmp_path):
+    proc = subprocess.run(["bash", str(ROOT / "scripts" / script), str(tmp_path / "s")],
+                          cwd=ROOT, env={**os.environ, **env}, capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 2 and proc.stderr == line
     assert not (tmp_path / "s").exists()
