@@ -20,7 +20,7 @@
 #   ALGOS=mappo,ippo RECIPE=no_rescue_credit bash scripts/paper_results.sh   another recipe
 #   ALGOS=ergn RECIPE=guide_margin_long bash scripts/paper_results.sh        the 885-cell attempt
 #   ALGOS=mappo RECIPE=no_rescue_credit_long SPEED=fast bash scripts/paper_results.sh
-#                                 MAPPO's long budget with its critic switch (2.3x; benchmarks.md)
+#                                 MAPPO's long budget with its critic switch (2.6x; benchmarks.md)
 #   SKIP_TRAIN=1 bash scripts/paper_results.sh      evaluate, keep and report what is trained
 # The base recipe's table (the former default) is scripts/base_results.sh.
 set -euo pipefail
@@ -69,9 +69,8 @@ for family in "dqn dgn ergn ergn_lstm" "qmix vdn" "mappo ippo mappo_ergn"; do
   for a in $family; do globs+=("$OUT/q_${a}_*_s*/selection.csv"); done
   best=$($PY scripts/best_run.py "${globs[@]}" 2>/dev/null) || continue   # none kept yet
   name=$(basename "$best")
-  kept=0
-  for v in uavs5 uavs20 size40; do [ -f "$DOC/evaluations/$name@$v/summary.json" ] && kept=$((kept + 1)); done
-  [ "$kept" = 3 ] && continue   # kept before (the same policy on the same episodes)
+  # kept before (the same policy on the same episodes): nothing to evaluate
+  ls "$DOC/evaluations/$name"@{uavs5,uavs20,size40}/summary.json > /dev/null 2>&1 && continue
   for a in $family; do   # a former best of this family: its rows go
     for g in "$DOC/evaluations/q_${a}_"*@*; do
       case ${g##*/} in "$name"@*) ;; *) rm -rf "$g" ;; esac

@@ -31,6 +31,13 @@ from ergn_rl.training.algorithms.state import STATE, GlobalState, state_dim
 STATE_VALUE = ("agents", "state_value")
 
 
+def _shared_mlp(inputs: int, n_agents: int, depth: int, num_cells: int, device) -> dict:
+    """The ``MultiAgentMLP`` arguments of both critics: one value per UAV, shared parameters."""
+    return dict(n_agent_inputs=inputs, n_agent_outputs=1, n_agents=n_agents, centralized=False,
+                share_params=True, depth=depth, num_cells=num_cells, activation_class=nn.ReLU,
+                device=device)
+
+
 class AgentStateCritic(MultiAgentMLP):
     """A shared-parameter ``MultiAgentMLP`` over ``concat(state, o_j)`` called as
     ``critic(state [*B, S], obs [*B, N, O]) -> [*B, N, 1]``; ``state_once``: see the module.
@@ -43,9 +50,8 @@ class AgentStateCritic(MultiAgentMLP):
 
     def __init__(self, state_width: int, obs_width: int, n_agents: int, *, depth: int,
                  num_cells: int, device=None, state_once: bool = False) -> None:
-        super().__init__(n_agent_inputs=state_width + obs_width, n_agent_outputs=1,
-                         n_agents=n_agents, centralized=False, share_params=True, depth=depth,
-                         num_cells=num_cells, activation_class=nn.ReLU, device=device)
+        super().__init__(**_shared_mlp(state_width + obs_width, n_agents, depth, num_cells,
+                                       device))
         self.state_width, self.state_once = state_width, state_once
 
     def forward(self, state: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
@@ -68,9 +74,7 @@ def make_critic(name: str, probe, ppo, device, state_once: bool = False) -> Tens
     n, width = probe.n_agents, probe.obs_dim
     depth, cells = int(ppo.critic_depth), int(ppo.critic_hidden)
     if name != "mappo":
-        mlp = MultiAgentMLP(n_agent_inputs=width, n_agent_outputs=1, n_agents=n,
-                            centralized=False, share_params=True, depth=depth, num_cells=cells,
-                            activation_class=nn.ReLU, device=device)
+        mlp = MultiAgentMLP(**_shared_mlp(width, n, depth, cells, device))
         return TensorDictSequential(TensorDictModule(mlp, in_keys=[OBSERVATION],
                                                      out_keys=[STATE_VALUE]),
                                     selected_out_keys=[STATE_VALUE])
